@@ -1,0 +1,547 @@
+"""CasADi backend: compile a flat hybrid DAE once and integrate it with IDAS.
+
+The residual system ``0 = F(der(x), x, z, p, d, u, t)`` is handed to IDAS in
+semi-explicit form: ``dx/dt = w`` with ``w = der(x)`` treated as an extra
+algebraic unknown, ``0 = F(w, x, z, ...)`` (index 1 when the structural check
+passes). Time inside one integrator call is scaled to ``tau`` in [0, 1]
+(``t = t0 + tau*h``) so a single integrator object serves every segment
+length; time-table inputs are linear on each segment (``u = u0 + du*(t-t0)``)
+because every table breakpoint is a segment boundary (a time event).
+
+Events: after each segment every enabled guard is checked for a sign change
+in its direction. CasADi's integrator has no robust event location for IDAS
+(its experimental zero-crossing support covers neither discrete conditions nor
+level-triggered cascades), so the crossing is bracketed and located by the
+Illinois variant of regula falsi (each trial re-integrates from the segment
+start), down to ``event_tol`` seconds. The bracket end on the firing side is
+kept, the actions are applied with pre-event values, the algebraic variables
+are re-initialised consistently by a Newton solve (CasADi rootfinder), and
+integration restarts there. scipy's ``brentq`` is not used because the state
+at the firing-side bracket end is needed, not only the root estimate.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from ..errors import ParameterError, SimulationError, TerminalEventError
+from .flatten import FlatSystem, der_symbol
+from .sym2casadi import SympyToCasadi
+from .symbols import time as TIME
+
+
+@dataclass
+class SolverOptions:
+    """Numerical settings (all recorded in the results' provenance).
+
+    abstol, reltol : IDAS tolerances. Every segment is a fresh IDAS start (low order,
+        small first step), so the global error grows with the number of segments;
+        the default 1e-10 keeps a 500-segment RC transient within 2e-7 V of the exact
+        solution (1e-8: 3e-6 V). Algebraic variables are left out of IDAS's error test
+        (``suppress_algebraic``): their initial derivative is unknown at each restart.
+    event_tol : width of the final bracket of an event time [s].
+    max_segment : longest single integrator call [s] (guards are checked at
+        least this often, so two crossings closer than this may be missed).
+    max_num_steps : IDAS step limit per call.
+    max_event_iterations : limit of cascaded events at one time instant.
+    max_events : limit of events over a run (protects against chattering).
+    """
+
+    abstol: float = 1e-12
+    reltol: float = 1e-10
+    event_tol: float = 1e-9
+    max_segment: float = 1.0
+    max_num_steps: int = 20000
+    max_event_iterations: int = 50
+    max_events: int = 100000
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+
+class CompiledModel:
+    """A flat DAE compiled into CasADi functions and an IDAS integrator.
+
+    Parameters are inputs of the compiled functions: changing them (the
+    ``params`` argument of :meth:`simulate`) needs no recompilation.
+    """
+
+    def __init__(self, flat: FlatSystem, options: SolverOptions | None = None):
+        self.flat = flat
+        self.options = options or SolverOptions()
+        fs = flat
+        self.x_names = list(fs.states)
+        self.p_names = list(fs.parameters)
+        self.d_names = list(fs.discretes)
+        self.u_names = list(fs.inputs)
+        from .structure import causalize
+
+        self.steps = causalize(fs)
+        # unknowns left for IDAS: those of implicit blocks (possibly some der(x))
+        self.z_names = [n for st_ in self.steps if st_[0] == "implicit" for n in st_[1]]
+        ns, nz, npar, nd, nu = (len(self.x_names), len(self.z_names), len(self.p_names),
+                                len(self.d_names), len(self.u_names))
+        self.n_explicit = sum(1 for st_ in self.steps if st_[0] == "explicit")
+        x = ca.SX.sym("x", ns)
+        z = ca.SX.sym("z", nz)
+        p = ca.SX.sym("p", npar)
+        d = ca.SX.sym("d", nd)
+        u = ca.SX.sym("u", nu)
+        du = ca.SX.sym("du", nu)
+        t = ca.SX.sym("t")
+        base = {TIME: t}
+        for k, n in enumerate(self.x_names):
+            base[sp.Symbol(n)] = x[k]
+        for k, n in enumerate(self.p_names):
+            base[sp.Symbol(n)] = p[k]
+        for k, n in enumerate(self.d_names):
+            base[sp.Symbol(n)] = d[k]
+        for k, n in enumerate(self.u_names):
+            base[sp.Symbol(n)] = u[k]
+            base[sp.Symbol(f"der({n})")] = du[k]
+        env = dict(base)
+        for k, n in enumerate(self.z_names):
+            env[sp.Symbol(n)] = z[k]
+        tr = SympyToCasadi(env)
+        alg = []
+        for st_ in self.steps:
+            if st_[0] == "explicit":
+                env[sp.Symbol(st_[1])] = tr(st_[2])
+            else:
+                alg.extend(tr(fs.equations[i].residual) for i in st_[2])
+        self.translate = tr
+        F = ca.vertcat(*alg) if alg else ca.SX(0, 1)
+        wexpr = ca.vertcat(*[env[der_symbol(n)] for n in self.x_names])
+        zz = z
+        args = [x, zz, p, d, u, du, t]
+        self._args = args
+        self.alg_fun = ca.Function("alg", args, [F])
+        self.ode_fun = ca.Function("ode", args, [wexpr])
+        # full residual over [der(x); all algebraics] (verification and diagnostics)
+        full_names = [f"der({n})" for n in self.x_names] + list(fs.algebraics)
+        wz = ca.SX.sym("wz", len(full_names))
+        env_full = dict(base)
+        for k, n in enumerate(full_names):
+            env_full[sp.Symbol(n)] = wz[k]
+        trf = SympyToCasadi(env_full)
+        self.full_names = full_names
+        self.res_fun = ca.Function("residual", [x, wz, p, d, u, du, t],
+                                   [ca.vertcat(*[trf(e.residual) for e in fs.equations])])
+        # integrator in scaled time
+        u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
+        P = ca.vertcat(p, d, u0, du, t0, h)
+        self._np = npar + nd + 2 * nu + 2
+        sargs = (x, zz, p, d, u0 + du * tau * h, du, t0 + tau * h)
+        dae = {"x": x, "p": P, "t": tau, "ode": h * self.ode_fun(*sargs)}
+        if nz:
+            dae.update({"z": zz, "alg": self.alg_fun(*sargs)})
+        o = self.options
+        iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
+                 "calc_ic": True, "suppress_algebraic": True,
+                 "print_stats": False}
+        if ns == 0:
+            raise ParameterError("the model has no differential state; nothing to integrate")
+        self.integrator = ca.integrator("dae", "idas", dae, 0.0, 1.0, iopts)
+        # IDACalcIC can fail its line search on an already consistent point; the
+        # initial values handed to IDAS are always consistent (Newton solve after
+        # each event, IDAS's own end values otherwise), so a second integrator that
+        # skips IDACalcIC is the fallback.
+        self._dae, self._iopts = dae, iopts
+        self._integrator_noic = None
+        # consistent initialisation: solve alg(z; x, ...) = 0
+        par = ca.vertcat(x, p, d, u, du, t)
+        if nz:
+            g = ca.Function("g", [zz, par], [F])
+            self._init_newton = ca.rootfinder("init", "newton", g,
+                                              {"abstol": 1e-10, "max_iter": 100,
+                                               "error_on_fail": True})
+            self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
+                                              {"abstol": 1e-10, "max_iter": 500,
+                                               "error_on_fail": True, "strategy": "linesearch"})
+        # guards, conditions, actions
+        ev = fs.events
+        self.event_names = [e.name for e in ev]
+        self.event_dir = np.array([e.direction for e in ev], dtype=float)
+        self.event_has_cond = np.array([e.condition is not None for e in ev], dtype=bool)
+        self.guard_fun = ca.Function("guards", args, [ca.vertcat(*[tr(e.guard) for e in ev])
+                                                      if ev else ca.SX(0, 1)])
+        self.cond_fun = ca.Function("conditions", [d, p], [ca.vertcat(
+            *[tr(e.condition) if e.condition is not None else ca.SX(1) for e in ev])
+            if ev else ca.SX(0, 1)])
+        dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
+        xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
+        self.action_funs = []
+        for e in ev:
+            dnew = [d[k] for k in range(nd)]
+            for s, val in e.actions.items():
+                dnew[dsym[s]] = tr(val)
+            xnew = [x[k] for k in range(ns)]
+            for s, val in e.reinit.items():
+                xnew[xsym[s]] = tr(val)
+            self.action_funs.append(ca.Function(f"act_{len(self.action_funs)}", args,
+                                                [ca.vertcat(*dnew) if nd else ca.SX(0, 1),
+                                                 ca.vertcat(*xnew)]))
+        if fs.assigns:
+            cur = d
+            for a in fs.assigns:
+                k = dsym[a.target]
+                val = ca.Function("tmp", [d, p], [tr(a.expr)])(cur, p)
+                cur = ca.vertcat(cur[:k], val, cur[k + 1:])
+            self.assign_fun = ca.Function("assigns", [d, p], [cur])
+        else:
+            self.assign_fun = None
+        self.terminal = [e.terminal for e in ev]
+        # outputs: states, algebraics, aliases
+        alias_names = list(fs.aliases)
+        self.out_names = self.x_names + list(fs.algebraics) + alias_names
+        outs = [x] + [env[sp.Symbol(n)] for n in fs.algebraics] + [tr(fs.aliases[n])
+                                                                   for n in alias_names]
+        self.out_fun = ca.Function("outputs", args, [ca.vertcat(*[ca.vec(o) for o in outs])])
+        # start values of states (expressions of parameters)
+        self.start_fun = ca.Function("start", [p], [ca.vertcat(
+            *[tr(fs.start[n]) for n in self.x_names])])
+        self.guess = np.array([fs.guess.get(n, 0.0) for n in self.z_names])
+
+    # ------------------------------------------------------------------
+    def parameter_vector(self, params: dict | None) -> np.ndarray:
+        vals = dict(self.flat.parameters)
+        for k, v in (params or {}).items():
+            if k not in vals:
+                import difflib
+
+                close = difflib.get_close_matches(k, vals, n=3)
+                raise ParameterError(f"unknown parameter {k!r}"
+                                     + (f"; did you mean {', '.join(close)}?" if close else ""))
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
+            if not math.isfinite(fv):
+                raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
+            info = self.flat.info[k]
+            lo, hi = info.bounds
+            if (lo is not None and fv < lo) or (hi is not None and fv > hi):
+                raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
+                                     f"[{lo}, {hi}] ({info.unit})")
+            vals[k] = fv
+        return np.array([vals[n] for n in self.p_names], dtype=float)
+
+    def _tables(self, inputs: dict | None):
+        tabs = []
+        given = dict(inputs or {})
+        for n in self.u_names:
+            tab = given.pop(n, None) or self.flat.inputs.get(n)
+            if tab is None:
+                raise ParameterError(f"input {n!r} has no time table; pass "
+                                     f"inputs={{'{n}': (t, y)}}")
+            tt, yy = (np.asarray(a, dtype=float) for a in tab)
+            if tt.ndim != 1 or tt.shape != yy.shape or len(tt) < 2 or np.any(np.diff(tt) <= 0):
+                raise ParameterError(f"input {n!r}: table times must be strictly increasing "
+                                     "with matching values (at least two points)")
+            if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(yy))):
+                raise ParameterError(f"input {n!r}: table holds NaN or infinite values")
+            tabs.append((tt, yy))
+        if given:
+            raise ParameterError(f"unknown input(s) {sorted(given)}; inputs are {self.u_names}")
+        return tabs
+
+    def _solve_alg(self, zz, x, p, d, u, du, t):
+        if not self.z_names:
+            return zz
+        par = np.concatenate([x, p, d, u, du, [t]])
+        try:
+            return np.array(self._init_newton(zz, par)).ravel()
+        except RuntimeError:
+            pass
+        try:
+            return np.array(self._init_kinsol(zz, par)).ravel()
+        except RuntimeError as exc:
+            self._raise(f"consistent initialisation failed at t = {t:.6g} s ({exc})",
+                        t, d, x, zz, p, u, du)
+
+    def _mode(self, d) -> dict:
+        out = {}
+        for n, v in zip(self.d_names, d, strict=True):
+            labels = self.flat.info[n].labels
+            out[n] = labels.get(int(round(v)), v) if labels else float(v)
+        return out
+
+    def _raise(self, msg, t, d, x, zz, p, u, du, cls=SimulationError):
+        bad = []
+        try:
+            vals = np.array(self.out_fun(x, zz, p, d, u, du, t)).ravel()
+            bad = [n for n, v in zip(self.out_names, vals, strict=True) if not np.isfinite(v)]
+            if not bad and len(zz):
+                r = np.array(self.alg_fun(x, zz, p, d, u, du, t)).ravel()
+                worst = np.argsort(-np.abs(np.nan_to_num(r, nan=np.inf)))[:3]
+                bad = [self.z_names[i] for i in worst if i < len(self.z_names)]
+        except Exception:  # noqa: BLE001 - diagnostics must not mask the error
+            pass
+        raise cls(f"{msg}; mode {self._mode(d)}; suspicious variables: {bad}",
+                  time=float(t), mode=self._mode(d), variables=bad)
+
+    def _integrate(self, x, zz, p, d, u0, du, t0, h):
+        P = np.concatenate([p, d, u0, du, [t0, h]])
+        try:
+            r = self.integrator(x0=x, z0=zz, p=P)
+        except RuntimeError as exc:
+            if "IDACalcIC" not in str(exc):
+                raise
+            if self._integrator_noic is None:
+                self._integrator_noic = ca.integrator("dae_noic", "idas", self._dae, 0.0, 1.0,
+                                                      dict(self._iopts, calc_ic=False))
+            r = self._integrator_noic(x0=x, z0=zz, p=P)
+        return np.array(r["xf"]).ravel(), (np.array(r["zf"]).ravel() if self.z_names
+                                            else zz)
+
+    # ------------------------------------------------------------------
+    def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
+                 options: SolverOptions | None = None, attrs: dict | None = None):
+        """Integrate over the output times ``t`` and return an xarray.Dataset.
+
+        Parameters
+        ----------
+        t : array_like
+            Strictly increasing output times [s]; ``t[0]`` is the start time.
+        params : dict, optional
+            Parameter values by full name (``{"r.R": 50.0}``).
+        inputs : dict, optional
+            Time tables by input name: ``{"driver.v_ref": (times, values)}``.
+        """
+        from .results import make_dataset
+
+        o = options or self.options
+        tout = np.asarray(t, dtype=float)
+        if tout.ndim != 1 or len(tout) < 2 or np.any(np.diff(tout) <= 0) \
+                or not np.all(np.isfinite(tout)):
+            raise ParameterError("t must be a 1-D array of at least two strictly increasing "
+                                 "finite times [s]")
+        p = self.parameter_vector(params)
+        tabs = self._tables(inputs)
+        t0, tf = float(tout[0]), float(tout[-1])
+        bps = [tout]
+        for tt, _ in tabs:
+            bps.append(tt[(tt > t0) & (tt < tf)])
+        grid = np.unique(np.concatenate(bps))
+        nu = len(tabs)
+
+        def input_on(a, b):
+            if nu == 0:
+                return np.zeros(0), np.zeros(0)
+            ua = np.array([np.interp(a, tt, yy) for tt, yy in tabs])
+            ub = np.array([np.interp(b, tt, yy) for tt, yy in tabs])
+            return ua, (ub - ua) / (b - a)
+
+        d = np.array([self.flat.discretes[n] for n in self.d_names], dtype=float)
+        x = np.array(self.start_fun(p)).ravel()
+        u, du = input_on(grid[0], grid[1])
+        zz = self._solve_alg(self.guess.copy(), x, p, d, u, du, t0)
+        log: list[dict] = []
+        x, zz, d = self._cascade(t0, x, zz, p, d, u, du, log, initial=True)
+
+        rec_t, rec = [], []
+        out_set = set(tout.tolist())
+        n_events = 0
+
+        def record(tt, x, zz, d, u, du):
+            rec_t.append(tt)
+            rec.append((x.copy(), zz.copy(), d.copy(), u.copy(), du.copy()))
+
+        record(t0, x, zz, d, u, du)
+        try:
+            for a, b in zip(grid[:-1], grid[1:], strict=True):
+                u_a, du = input_on(a, b)
+                tc = a
+                while tc < b - 1e-14 * max(1.0, abs(b)):
+                    h = min(b - tc, o.max_segment)
+                    uc = u_a + du * (tc - a)
+                    g0 = self._guards(x, zz, p, d, uc, du, tc)
+                    en = np.array(self.cond_fun(d, p)).ravel() > 0.5 if len(g0) else g0
+                    try:
+                        x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
+                    except RuntimeError as exc:
+                        self._raise(f"IDAS failed on [{tc:.6g}, {tc + h:.6g}] s: "
+                                    f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p, uc, du)
+                    g1 = self._guards(x1, zz1, p, d, uc + du * h, du, tc + h)
+                    cand = self._crossed(g0, g1, en)
+                    if not cand.size:
+                        x, zz, tc = x1, zz1, tc + h
+                        continue
+                    te, x, zz, fired = self._locate(cand, g0, x, zz, x1, zz1, p, d, uc, du,
+                                                    tc, h, en)
+                    u_e = u_a + du * (te - a)
+                    n_events += len(fired)
+                    d_pre = d.copy()
+                    x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
+                    x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
+                    if n_events > o.max_events:
+                        self._raise(f"more than {o.max_events} events: chattering",
+                                    te, d, x, zz, p, u_e, du)
+                    del d_pre
+                    tc = te
+                if b in out_set:
+                    record(b, x, zz, d, u_a + du * (b - a), du)
+        except SimulationError as err:
+            err.partial = make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
+            raise
+        return make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
+
+    # ---------------------------------------------------------------- events
+    def _guards(self, x, zz, p, d, u, du, t):
+        if not self.event_names:
+            return np.zeros(0)
+        return np.array(self.guard_fun(x, zz, p, d, u, du, t)).ravel()
+
+    def _crossed(self, g0, g1, en):
+        if not g0.size:
+            return np.zeros(0, dtype=int)
+        s = self.event_dir
+        # not on the firing side before, strictly on it after
+        mask = en & (s * g0 <= 0) & (s * g1 > 0)
+        return np.nonzero(mask)[0]
+
+    def _locate(self, cand, g0, x0, zz0, x1, zz1, p, d, u0, du, t0, h, en):
+        """Earliest crossing among candidate guards; returns the firing-side state."""
+        s = self.event_dir
+        lo, hi = 0.0, h
+        xhi, zzhi = x1, zz1
+        ghi = self._guards(x1, zz1, p, d, u0 + du * h, du, t0 + h)
+        tol = self.options.event_tol
+        for k in cand:
+            # is guard k firing already at the current hi? (it is for the first candidate)
+            if not (s[k] * ghi[k] > 0):
+                continue
+            a, b = lo, hi
+            fa, fb = s[k] * g0[k], s[k] * ghi[k]
+            side = 0
+            xb, zzb, gb_all = xhi, zzhi, ghi
+            it = 0
+            while b - a > tol and it < 200:
+                it += 1
+                m = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                if not (a < m < b) or it % 8 == 0:
+                    m = 0.5 * (a + b)
+                # keep trial points away from the ends so the bracket shrinks
+                m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
+                xm, zzm = self._integrate(x0, zz0, p, d, u0, du, t0, m)
+                gm_all = self._guards(xm, zzm, p, d, u0 + du * m, du, t0 + m)
+                fm = s[k] * gm_all[k]
+                if fm > 0:
+                    b, fb, xb, zzb, gb_all = m, fm, xm, zzm, gm_all
+                    if side == 1:
+                        fa *= 0.5
+                    side = 1
+                else:
+                    a, fa = m, fm
+                    if side == -1:
+                        fb *= 0.5
+                    side = -1
+            hi, xhi, zzhi, ghi = b, xb, zzb, gb_all
+        fired = [k for k in range(len(g0)) if en[k] and s[k] * g0[k] <= 0 and s[k] * ghi[k] > 0]
+        return t0 + hi, xhi, zzhi, fired
+
+    def _fire(self, fired, te, x, zz, p, d, u, du, log):
+        d_new, x_new = d.copy(), x.copy()
+        for k in fired:
+            dk, xk = self.action_funs[k](x, zz, p, d, u, du, te)
+            dk, xk = np.array(dk).ravel(), np.array(xk).ravel()
+            changed = dk != d
+            d_new[changed] = dk[changed]
+            xc = xk != x
+            x_new[xc] = xk[xc]
+        if self.assign_fun is not None:
+            d_new = np.array(self.assign_fun(d_new, p)).ravel()
+        for k in fired:
+            log.append(self._log_entry(te, self.event_names[k], d, d_new))
+            if self.terminal[k]:
+                self._raise(f"terminal event {self.event_names[k]!r} at t = {te:.6g} s: "
+                            f"{self.terminal[k]}", te, d, x, zz, p, u, du,
+                            cls=TerminalEventError)
+        if not np.array_equal(d_new, d) or not np.array_equal(x_new, x):
+            zz = self._solve_alg(zz, x_new, p, d_new, u, du, te)
+        return x_new, zz, d_new
+
+    def _cascade(self, te, x, zz, p, d, u, du, log, initial=False):
+        if initial and self.assign_fun is not None:
+            d2 = np.array(self.assign_fun(d, p)).ravel()
+            if not np.array_equal(d2, d):
+                d = d2
+                zz = self._solve_alg(zz, x, p, d, u, du, te)
+        for _ in range(self.options.max_event_iterations):
+            if not self.event_names:
+                return x, zz, d
+            g = self._guards(x, zz, p, d, u, du, te)
+            en = np.array(self.cond_fun(d, p)).ravel() > 0.5
+            fire = np.nonzero(en & self.event_has_cond & (self.event_dir * g > 0))[0]
+            if not fire.size:
+                return x, zz, d
+            x, zz, d = self._fire(list(fire), te, x, zz, p, d, u, du, log)
+        self._raise(f"event iteration did not settle after {self.options.max_event_iterations}"
+                    " rounds (the guards keep firing each other)", te, d, x, zz, p, u, du)
+
+    def _primary(self):
+        for k, n in enumerate(self.d_names):
+            if self.flat.info[n].labels:
+                return k
+        return 0 if self.d_names else None
+
+    def _log_entry(self, te, name, d_old, d_new):
+        k = self._primary()
+
+        def lab(v):
+            if k is None:
+                return ""
+            labels = self.flat.info[self.d_names[k]].labels
+            return str(labels.get(int(round(v)), v)) if labels else f"{v:g}"
+
+        changes = {n: (float(a), float(b)) for n, a, b in
+                   zip(self.d_names, d_old, d_new, strict=True) if a != b}
+        return {"time": float(te), "guard": name,
+                "from": lab(d_old[k]) if k is not None else "",
+                "to": lab(d_new[k]) if k is not None else "",
+                "changes": ";".join(f"{n}:{a:g}->{b:g}" for n, (a, b) in changes.items())}
+
+
+def compile_model(system, options: SolverOptions | None = None) -> CompiledModel:
+    """Flatten (if needed) and compile a model.
+
+    >>> from fchv_dae.core import System, compile_model
+    >>> from fchv_dae.components.electrical import ConstantVoltage, Resistor, Capacitor, Ground
+    >>> rc = System("rc", src=ConstantVoltage(V=1.0), r=Resistor(R=1.0),
+    ...             c=Capacitor(C=1.0), gnd=Ground())
+    >>> rc.connect(rc.src.p, rc.r.p); rc.connect(rc.r.n, rc.c.p)
+    >>> rc.connect(rc.c.n, rc.src.n, rc.gnd.p)
+    >>> m = compile_model(rc)
+    >>> m.x_names
+    ['c.v']
+    """
+    from .flatten import flatten
+
+    flat = system if isinstance(system, FlatSystem) else flatten(system)
+    return CompiledModel(flat, options)
+
+
+def simulate(system, t, params=None, inputs=None, options: SolverOptions | None = None):
+    """Flatten, compile and simulate ``system`` over output times ``t``.
+
+    Returns an :class:`xarray.Dataset` with one variable per model variable.
+    The compiled model is cached on the system object, so repeated calls with
+    other ``params`` do not recompile.
+    """
+    if isinstance(system, CompiledModel):
+        model = system
+    else:
+        model = getattr(system, "_compiled_cache", None)
+        if model is None or (options is not None and options != model.options):
+            model = compile_model(system, options)
+            try:
+                object.__setattr__(system, "_compiled_cache", model)
+            except AttributeError:
+                pass
+    return model.simulate(t, params=params, inputs=inputs, options=options)

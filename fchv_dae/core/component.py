@@ -1,0 +1,188 @@
+"""Components: ports, parameters, variables, equations and children.
+
+A :class:`Component` subclass declares its quantities as class attributes
+(:class:`~fchv_dae.core.symbols.Parameter`, :class:`~fchv_dae.core.symbols.Variable`,
+:class:`~fchv_dae.core.symbols.Discrete`, :class:`~fchv_dae.core.symbols.Input`,
+:class:`~fchv_dae.core.connectors.Port`) and returns its sympy equations from
+:meth:`Component.equations`. Components nest: assigning a component to an
+attribute of another makes it a child, and :meth:`Component.connect` joins
+connectors. :class:`System` is a plain container for a top-level model.
+
+Example
+-------
+>>> from fchv_dae.core import System
+>>> from fchv_dae.components.electrical import ConstantVoltage, Resistor, Ground
+>>> s = System("s", src=ConstantVoltage(V=1.0), r=Resistor(R=2.0), gnd=Ground())
+>>> s.connect(s.src.p, s.r.p); s.connect(s.src.n, s.r.n, s.gnd.p)
+>>> s.r.path
+'r'
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..errors import ModelError, ParameterError
+from .connectors import Connector, Port
+from .symbols import Declaration, Discrete, Input, Parameter, Variable
+
+
+class Component:
+    """Base class of every model component.
+
+    Parameters
+    ----------
+    name : str, optional
+        Instance name (set automatically when the component becomes a child).
+    **values
+        Parameter values and variable start values overriding the declared
+        defaults, e.g. ``Resistor(R=100.0)``.
+    """
+
+    def __init__(self, name: str | None = None, **values):
+        object.__setattr__(self, "_name", name or type(self).__name__.lower())
+        object.__setattr__(self, "_parent", None)
+        object.__setattr__(self, "_children", {})
+        object.__setattr__(self, "_connections", [])
+        object.__setattr__(self, "_values", {})
+        object.__setattr__(self, "_tables", {})
+        decls = self.declarations()
+        for key, val in values.items():
+            if key not in decls or isinstance(decls[key], Port):
+                known = sorted(k for k, d in decls.items() if isinstance(d, Parameter | Variable))
+                raise ParameterError(
+                    f"{type(self).__name__} has no parameter or variable {key!r}; "
+                    f"known: {', '.join(known) or '(none)'}"
+                )
+            self._values[key] = val
+        # instantiate every connector so that unconnected ones are noticed
+        for k, d in decls.items():
+            if isinstance(d, Port):
+                getattr(self, k)
+
+    # ----------------------------------------------------------------- naming
+    @property
+    def path(self) -> str:
+        """Hierarchical name below the top-level system (``""`` for the root)."""
+        if self._parent is None:
+            return ""
+        pp = self._parent.path
+        return f"{pp}.{self._name}" if pp else self._name
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    def _sym(self, local: str) -> sp.Symbol:
+        p = self.path
+        return sp.Symbol(f"{p}.{local}" if p else local)
+
+    def __setattr__(self, key, value):
+        if isinstance(value, Component):
+            self.add(key, value)
+        else:
+            object.__setattr__(self, key, value)
+
+    def add(self, name: str, child: Component) -> Component:
+        """Add ``child`` under ``name`` and return it."""
+        if child._parent is not None:
+            raise ModelError(
+                f"component {child._name!r} is already part of {child._parent._name!r}; "
+                "create a new instance for each use"
+            )
+        if name in self._children or name in self.declarations():
+            raise ModelError(f"name {name!r} is already used in {type(self).__name__}")
+        object.__setattr__(child, "_name", name)
+        object.__setattr__(child, "_parent", self)
+        self._children[name] = child
+        object.__setattr__(self, name, child)
+        return child
+
+    @property
+    def children(self) -> dict[str, Component]:
+        return dict(self._children)
+
+    def walk(self):
+        """Yield this component and all descendants, depth first."""
+        yield self
+        for c in self._children.values():
+            yield from c.walk()
+
+    # ----------------------------------------------------------- declarations
+    @classmethod
+    def declarations(cls) -> dict[str, Declaration | Port]:
+        """All declared quantities and ports, base classes first."""
+        out: dict = {}
+        for k in reversed(cls.__mro__):
+            for name, val in vars(k).items():
+                if isinstance(val, Declaration | Port):
+                    out[name] = val
+        return out
+
+    def connectors(self) -> dict[str, Connector]:
+        return {k: getattr(self, k) for k, d in self.declarations().items()
+                if isinstance(d, Port)}
+
+    def value(self, name: str):
+        """The value of parameter (or start value of variable) ``name``."""
+        d = self.declarations()[name]
+        return self._values.get(name, d.default)
+
+    def set_value(self, name: str, value) -> None:
+        """Set a parameter value (or variable start value) after construction."""
+        decls = self.declarations()
+        if name not in decls or isinstance(decls[name], Port):
+            raise ParameterError(f"{type(self).__name__} has no parameter {name!r}")
+        self._values[name] = value
+
+    def set_table(self, name: str, t, y) -> None:
+        """Set the time table (piecewise linear) of the input ``name``."""
+        d = self.declarations().get(name)
+        if not isinstance(d, Input):
+            raise ParameterError(f"{type(self).__name__} has no input {name!r}")
+        self._tables[name] = (t, y)
+
+    # -------------------------------------------------------------- behaviour
+    def equations(self) -> list[sp.Eq]:
+        """The component's own equations (sympy ``Eq``), children excluded."""
+        return []
+
+    def events(self) -> list:
+        """Zero-crossing events (:class:`~fchv_dae.core.events.When`) and discrete
+        assignments (:class:`~fchv_dae.core.events.Assign`) of this component."""
+        return []
+
+    def connect(self, *connectors: Connector) -> None:
+        """Join connectors: potentials equal, flows sum to zero."""
+        if len(connectors) < 2:
+            raise ModelError("connect() needs at least two connectors")
+        for c in connectors:
+            if not isinstance(c, Connector):
+                raise ModelError(f"connect() takes connectors, got {c!r}")
+        kinds = {type(c) for c in connectors}
+        if len(kinds) > 1:
+            desc = ", ".join(f"{c.path} ({type(c).__name__})" for c in connectors)
+            raise ModelError(f"cannot connect connectors of different kinds: {desc}")
+        self._connections.append(tuple(connectors))
+
+    def __repr__(self):
+        return f"<{type(self).__name__} {self.path or self._name}>"
+
+
+class System(Component):
+    """A top-level model: a named container of components and connections.
+
+    >>> from fchv_dae.components.electrical import Resistor
+    >>> s = System("demo", r=Resistor(R=1.0))
+    >>> sorted(s.children)
+    ['r']
+    """
+
+    def __init__(self, name: str = "system", **components: Component):
+        super().__init__(name)
+        for k, c in components.items():
+            if not isinstance(c, Component):
+                raise ModelError(f"System argument {k!r} is not a component: {c!r}")
+            self.add(k, c)
+
+

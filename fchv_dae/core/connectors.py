@@ -1,0 +1,104 @@
+"""Connectors: one potential and one flow variable each (Modelica-style).
+
+Connecting connectors makes their potentials equal and their flows sum to zero.
+Flows are positive *into* the component that owns the connector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Potential:
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Flow:
+    unit: str
+    description: str
+
+
+class Connector:
+    """Base connector. Subclasses set ``potential`` and ``flow`` (name, unit, text)."""
+
+    potential: tuple[str, str, str]
+    flow: tuple[str, str, str]
+    domain = "generic"
+
+    def __init__(self, owner, name: str):
+        self._owner = owner
+        self._name = name
+
+    @property
+    def path(self) -> str:
+        p = self._owner.path
+        return f"{p}.{self._name}" if p else self._name
+
+    def __getattr__(self, item):
+        if item.startswith("_"):
+            raise AttributeError(item)
+        if item in (self.potential[0], self.flow[0]):
+            return sp.Symbol(f"{self.path}.{item}")
+        raise AttributeError(f"{type(self).__name__} has no variable {item!r}")
+
+    @property
+    def pot(self) -> sp.Symbol:
+        """The potential variable's symbol."""
+        return sp.Symbol(f"{self.path}.{self.potential[0]}")
+
+    @property
+    def flw(self) -> sp.Symbol:
+        """The flow variable's symbol."""
+        return sp.Symbol(f"{self.path}.{self.flow[0]}")
+
+    def __repr__(self):
+        return f"<{type(self).__name__} {self.path}>"
+
+
+class Pin(Connector):
+    """Electrical pin: potential ``v`` [V], current ``i`` [A] (into the component)."""
+
+    potential = ("v", "V", "electric potential")
+    flow = ("i", "A", "current into the component")
+    domain = "electrical"
+
+
+class Flange(Connector):
+    """Rotational flange: angular velocity ``w`` [rad/s], torque ``tau`` [N*m]."""
+
+    potential = ("w", "rad/s", "angular velocity")
+    flow = ("tau", "N*m", "torque acting on the component")
+    domain = "rotational"
+
+
+class TFlange(Connector):
+    """Translational flange: velocity ``v`` [m/s], force ``f`` [N]."""
+
+    potential = ("v", "m/s", "velocity")
+    flow = ("f", "N", "force acting on the component")
+    domain = "translational"
+
+
+class Port:
+    """Declares a connector of a component: ``p = Port(Pin)``."""
+
+    def __init__(self, cls: type[Connector], description: str = ""):
+        self.cls = cls
+        self.description = description
+        self.name = ""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        conns = obj.__dict__.setdefault("_connectors", {})
+        if self.name not in conns:
+            conns[self.name] = self.cls(obj, self.name)
+        return conns[self.name]

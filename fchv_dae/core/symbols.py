@@ -1,0 +1,111 @@
+"""Declarations of model quantities: :class:`Variable`, :class:`Parameter`,
+:class:`Discrete`, :class:`Input`, and the derivative operator :func:`der`.
+
+Declarations are class attributes of a :class:`~fchv_dae.core.component.Component`.
+Read through an instance they return the sympy symbol of that instance's
+quantity, named by its hierarchical path (``battery.it``), so equations are
+written as ordinary sympy expressions::
+
+    class Resistor(OnePort):
+        R = Parameter(1.0, "ohm", "resistance")
+
+        def equations(self):
+            return super().equations() + [sp.Eq(self.v, self.R * self.i)]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+#: Time derivative operator: ``der(x)`` marks ``x`` as a differential state.
+der = sp.Function("der")
+
+#: The independent variable (simulation time, s).
+time = sp.Symbol("time")
+
+
+def symbol(name: str) -> sp.Symbol:
+    """Return the sympy symbol used for the quantity with full path ``name``."""
+    return sp.Symbol(name)
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """Common part of every declared quantity."""
+
+    default: object = None
+    unit: str = "1"
+    description: str = ""
+    bounds: tuple[float | None, float | None] = (None, None)
+    name: str = ""
+
+    kind = "quantity"
+
+    def __set_name__(self, owner, name):  # noqa: D401 - descriptor protocol
+        object.__setattr__(self, "name", name)
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        return obj._sym(self.name)
+
+    def with_default(self, default) -> Declaration:
+        """Copy of this declaration with another default value."""
+        return type(self)(default, self.unit, self.description, self.bounds, self.name)
+
+
+class Variable(Declaration):
+    """A continuous unknown of the model.
+
+    ``default`` is its start value: the initial value when the variable turns out
+    to be a differential state (it appears inside :func:`der`), otherwise the
+    initial guess for the consistent initialisation. It may be a number or the
+    name of a parameter of the same component (``Variable("v0", "V")``).
+    """
+
+    kind = "variable"
+
+
+class Parameter(Declaration):
+    """A named constant with a unit and a source (set at build or simulate time)."""
+
+    kind = "parameter"
+
+
+class Discrete(Declaration):
+    """A piecewise-constant variable changed only at events (a mode, a switch).
+
+    ``labels`` optionally names the integer values (``{1: "Start", ...}``).
+    """
+
+    kind = "discrete"
+
+    def __init__(self, default=0, unit="1", description="", bounds=(None, None), name="",
+                 labels=None):
+        super().__init__(default, unit, description, bounds, name)
+        object.__setattr__(self, "labels", dict(labels or {}))
+
+    def with_default(self, default):
+        return type(self)(default, self.unit, self.description, self.bounds, self.name,
+                          self.labels)
+
+    def __hash__(self):
+        return hash((self.name, self.unit, self.description))
+
+
+class Input(Declaration):
+    """A time-table input: a piecewise-linear function of time given by a table.
+
+    Inside equations ``der(u)`` of an input is its slope on the current segment.
+    The table is set on the component instance (``comp.set_table("u", t, y)``)
+    or passed to ``simulate(..., inputs={"path.u": (t, y)})``.
+    """
+
+    kind = "input"
+
+
+#: Bounds of a strictly positive parameter (a capacitance, a mass): lets the
+#: causalisation divide by it, and makes a zero or negative value a typed error.
+POSITIVE = (2.2250738585072014e-308, None)

@@ -1,0 +1,88 @@
+"""Typed errors of fchv-dae.
+
+Every error a user can cause derives from :class:`FchvError` and says which
+field is wrong and what would be right.
+"""
+
+from __future__ import annotations
+
+
+class FchvError(Exception):
+    """Base class of every fchv-dae error."""
+
+
+class ModelError(FchvError):
+    """A model is ill-formed (structure, connections, parameters)."""
+
+
+class ConnectorError(ModelError):
+    """A connector is unconnected or connected to an incompatible connector."""
+
+
+class StructureError(ModelError):
+    """The flattened DAE is not square, structurally singular or of higher index.
+
+    Attributes
+    ----------
+    equations : list[str]
+        The equations involved (text form).
+    variables : list[str]
+        The variables involved.
+    """
+
+    def __init__(self, message: str, equations=(), variables=()):
+        super().__init__(message)
+        self.equations = list(equations)
+        self.variables = list(variables)
+
+
+class UnderdeterminedError(StructureError):
+    """More unknowns than equations (somewhere in the model)."""
+
+
+class OverdeterminedError(StructureError):
+    """More equations than unknowns (somewhere in the model)."""
+
+
+class SingularError(StructureError):
+    """Square, but structurally singular."""
+
+
+class HigherIndexError(StructureError):
+    """The DAE has differential index > 1 and no index reduction was applied."""
+
+
+class ParameterError(ModelError, ValueError):
+    """A parameter name or value is invalid."""
+
+
+class SimulationError(FchvError):
+    """The numerical solver failed.
+
+    Attributes
+    ----------
+    time : float
+        Simulation time at which the failure happened [s].
+    mode : dict
+        Values of the discrete variables at that time.
+    variables : list[str]
+        Variables that misbehaved (non-finite or largest residual).
+    """
+
+    def __init__(self, message: str, time=None, mode=None, variables=()):
+        super().__init__(message)
+        self.time = time
+        self.mode = dict(mode or {})
+        self.variables = list(variables)
+
+
+class TerminalEventError(SimulationError):
+    """A terminal event fired (for example a battery fully discharged)."""
+
+
+class CycleError(FchvError, ValueError):
+    """A drive cycle table or name is invalid."""
+
+
+class StudyError(FchvError, ValueError):
+    """A study file or study object is invalid."""

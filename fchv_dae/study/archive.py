@@ -1,0 +1,784 @@
+"""The study archive: one netCDF file per study, plus its summary and plots.
+
+The file opens with plain ``xarray.open_dataset(path)`` (netCDF4 engine). Layout
+(dimensions in brackets; a group of variables is present once that stage is reached):
+
+Design and runs
+    ``design[run, variable]`` (natural units), ``design_coded[run, variable]``,
+    ``variable_min/max/integer[variable]``, ``parameter_default[variable]`` (NaN when
+    unknown), ``cycle_weight[cycle]`` (normalised), ``metrics[run, cycle, metric]``,
+    ``status[run, cycle]`` (``"pending"``, ``"ok"`` or ``"failed"``),
+    ``message[run, cycle]``, ``elapsed_s[run, cycle]``, ``objective_measured[run]``
+    (NaN unless every cycle of the run succeeded), ``constraint_measured[run,
+    constraint, cycle]``.
+Baseline (default parameters, fixed ones applied)
+    ``baseline_metrics[cycle, metric]``, ``baseline_status[cycle]``,
+    ``baseline_message[cycle]``, ``objective_baseline``, ``constraint_baseline``.
+Response surfaces (one per metric and cycle; ``response = "metric@cycle"``)
+    ``coef[response, term]``, ``term_powers[term, variable]`` (exponents: the surface
+    is ``sum_t coef_t prod_v x_v^powers_tv`` in coded units), ``response_metric``,
+    ``response_cycle``, ``fit_n``, ``fit_r2``, ``fit_r2_adj``, ``fit_r2_pred``,
+    ``fit_press``, ``fit_rmse_loo``, ``fit_rmse`` (all ``[response]``),
+    ``objective_coef[term]`` and ``constraint_coef[constraint, cycle, term]``.
+Optimum
+    ``optimum[variable]`` (natural), ``optimum_coded``, ``optimum_relaxed`` (before
+    integer rounding), ``optimum_predicted[response]`` next to
+    ``optimum_confirmed[response]``, ``optimum_metrics[cycle, metric]`` (confirmation
+    run), ``optimum_status/message[cycle]``, ``objective_predicted``,
+    ``objective_confirmed``, ``constraint_predicted/confirmed[constraint, cycle]``.
+
+Attributes hold the provenance: ``study_text`` (the study file), ``study_json``
+(canonical form, used to detect a changed study on resume), ``package_version``,
+``created``, ``started``, ``finished`` (ISO 8601, UTC), ``stage`` and JSON strings for
+structured values (netCDF attributes cannot hold booleans, None or dicts).
+
+Writes are atomic: the file is written to a temporary file in the same directory,
+flushed with ``fsync`` and moved over the old one with :func:`os.replace`, so a crash
+during a write leaves the previous archive intact.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import xarray as xr
+
+from fchv_dae.errors import StudyError
+from fchv_dae.study.doe import PolynomialModel, to_coded
+from fchv_dae.study.spec import KNOWN_METRICS
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from fchv_dae.study.optimise import OptimumResult, SurfaceProblem
+    from fchv_dae.study.rsm import ResponseFit
+    from fchv_dae.study.spec import Study
+
+__all__ = [
+    "RunRecord",
+    "ArchiveState",
+    "build_dataset",
+    "write_archive",
+    "load_archive",
+    "read_records",
+    "summary_text",
+    "plot_study",
+    "package_version",
+]
+
+FINISHED = ("ok", "failed")
+
+
+@dataclass
+class RunRecord:
+    """Outcome of one evaluation.
+
+    Attributes
+    ----------
+    status : {"pending", "ok", "failed"}
+    message : str
+        Error message of a failed run ("" otherwise).
+    metrics : dict
+        Metric values (floats).
+    elapsed : float
+        Wall time of the evaluation [s] (NaN when unknown).
+    """
+
+    status: str = "pending"
+    message: str = ""
+    metrics: dict[str, float] = field(default_factory=dict)
+    elapsed: float = math.nan
+
+    @property
+    def finished(self) -> bool:
+        """The run ended (successfully or not)."""
+        return self.status in FINISHED
+
+
+@dataclass
+class ArchiveState:
+    """Everything the runner knows about a study; :func:`build_dataset` writes it."""
+
+    study: Study
+    natural: np.ndarray
+    integer: np.ndarray
+    design_method: str
+    log_det: float
+    records: dict[tuple[int, str], RunRecord] = field(default_factory=dict)
+    baseline: dict[str, RunRecord] = field(default_factory=dict)
+    defaults: dict[str, Any] = field(default_factory=dict)
+    fits: dict[tuple[str, str], ResponseFit] = field(default_factory=dict)
+    fit_error: str = ""
+    problem: SurfaceProblem | None = None
+    optimum: OptimumResult | None = None
+    optimum_natural: np.ndarray | None = None
+    confirm: dict[str, RunRecord] = field(default_factory=dict)
+    created: str = ""
+    started: str = ""
+    finished: str = ""
+    stage: str = "running"
+    backend: str = ""
+
+
+def package_version() -> str:
+    """Installed version of fchv-dae (``"unknown"`` when not installed).
+
+    Examples
+    --------
+    >>> isinstance(package_version(), str)
+    True
+    """
+    from importlib import metadata
+
+    try:
+        return metadata.version("fchv-dae")
+    except metadata.PackageNotFoundError:
+        pass
+    try:
+        import fchv_dae
+
+        return str(getattr(fchv_dae, "__version__", "unknown"))
+    except Exception:  # pragma: no cover - defensive
+        return "unknown"
+
+
+def _str_array(values: Any) -> np.ndarray:
+    return np.array([str(v) for v in np.ravel(values)], dtype=object).reshape(np.shape(values))
+
+
+def build_dataset(state: ArchiveState) -> xr.Dataset:
+    """The archive dataset of a study state (see the module docstring for the layout)."""
+    study = state.study
+    names = study.variable_names
+    cycles = study.cycle_names
+    n = state.natural.shape[0]
+    lo = np.array([float(v.min) for v in study.variables])
+    hi = np.array([float(v.max) for v in study.variables])
+
+    seen: set[str] = set()
+    for rec in [*state.records.values(), *state.baseline.values(), *state.confirm.values()]:
+        seen.update(rec.metrics)
+    metrics = list(KNOWN_METRICS) + sorted(seen - set(KNOWN_METRICS))
+
+    def table(recs: Mapping[str, RunRecord]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        values = np.full((len(cycles), len(metrics)), np.nan)
+        status = np.full(len(cycles), "pending", dtype=object)
+        message = np.full(len(cycles), "", dtype=object)
+        for i, c in enumerate(cycles):
+            rec = recs.get(c)
+            if rec is None:
+                continue
+            status[i] = rec.status
+            message[i] = rec.message
+            for j, m in enumerate(metrics):
+                if m in rec.metrics:
+                    values[i, j] = rec.metrics[m]
+        return values, status, message
+
+    values = np.full((n, len(cycles), len(metrics)), np.nan)
+    status = np.full((n, len(cycles)), "pending", dtype=object)
+    message = np.full((n, len(cycles)), "", dtype=object)
+    elapsed = np.full((n, len(cycles)), np.nan)
+    for r in range(n):
+        recs = {c: state.records[(r, c)] for c in cycles if (r, c) in state.records}
+        values[r], status[r], message[r] = table(recs)
+        for i, c in enumerate(cycles):
+            if c in recs:
+                elapsed[r, i] = recs[c].elapsed
+
+    defaults = np.array(
+        [_float_or_nan(state.defaults.get(p)) for p in names], dtype=float
+    )
+    ds = xr.Dataset(
+        coords={
+            "run": np.arange(n),
+            "variable": _str_array(names),
+            "cycle": _str_array(cycles),
+            "metric": _str_array(metrics),
+        }
+    )
+    ds["design"] = (("run", "variable"), state.natural.astype(float))
+    ds["design_coded"] = (("run", "variable"), to_coded(state.natural, lo, hi))
+    ds["variable_min"] = ("variable", lo)
+    ds["variable_max"] = ("variable", hi)
+    ds["variable_integer"] = ("variable", state.integer.astype(np.int8))
+    ds["parameter_default"] = ("variable", defaults)
+    ds["cycle_weight"] = ("cycle", np.array([study.weights[c] for c in cycles]))
+    ds["metrics"] = (("run", "cycle", "metric"), values)
+    ds["status"] = (("run", "cycle"), status)
+    ds["message"] = (("run", "cycle"), message)
+    ds["elapsed_s"] = (("run", "cycle"), elapsed)
+    ds["design"].attrs["description"] = "design points in natural units"
+    ds["design_coded"].attrs["description"] = "design points in coded units [-1, 1]"
+    ds["status"].attrs["description"] = "pending, ok or failed"
+
+    # measured objective / constraints per run
+    n_con = len(study.constraints)
+    obj_meas = np.full(n, np.nan)
+    con_meas = np.full((n, n_con, len(cycles)), np.nan)
+    for r in range(n):
+        if all(status[r, i] == "ok" for i in range(len(cycles))):
+            by_cycle = _metrics_by_cycle(values[r], cycles, metrics)
+            try:
+                obj_meas[r] = study.objective_value(by_cycle)
+                con_meas[r] = study.constraint_margins(by_cycle)
+            except KeyError:
+                pass
+    ds["objective_measured"] = ("run", obj_meas)
+    if n_con:
+        ds = ds.assign_coords(constraint=np.arange(n_con))
+        ds["constraint_expr"] = ("constraint", _str_array([c.expr for c in study.constraints]))
+        ds["constraint_name"] = (
+            "constraint",
+            _str_array([c.name or "" for c in study.constraints]),
+        )
+        ds["constraint_measured"] = (("run", "constraint", "cycle"), con_meas)
+
+    if state.baseline:
+        b_values, b_status, b_message = table(state.baseline)
+        ds["baseline_metrics"] = (("cycle", "metric"), b_values)
+        ds["baseline_status"] = ("cycle", b_status)
+        ds["baseline_message"] = ("cycle", b_message)
+        obj_b, con_b = _objective_of(study, b_values, b_status, cycles, metrics)
+        ds["objective_baseline"] = obj_b
+        if n_con:
+            ds["constraint_baseline"] = (("constraint", "cycle"), con_b)
+
+    if state.fits:
+        _add_fits(ds, state)
+
+    if state.optimum is not None and state.optimum_natural is not None:
+        opt = state.optimum
+        ds["optimum"] = ("variable", state.optimum_natural.astype(float))
+        ds["optimum_coded"] = ("variable", np.asarray(opt.x, dtype=float))
+        ds["optimum_relaxed"] = (
+            "variable",
+            lo + (np.asarray(opt.relaxed_x, dtype=float) + 1.0) * 0.5 * (hi - lo),
+        )
+        ds["objective_predicted"] = float(opt.fun)
+        if n_con:
+            ds["constraint_predicted"] = (
+                ("constraint", "cycle"),
+                np.asarray(opt.margins, dtype=float).reshape(n_con, len(cycles)),
+            )
+        if state.fits:
+            ds["optimum_predicted"] = (
+                "response",
+                np.array([float(f.predict(opt.x[None, :])[0]) for f in state.fits.values()]),
+            )
+        if state.confirm:
+            c_values, c_status, c_message = table(state.confirm)
+            ds["optimum_metrics"] = (("cycle", "metric"), c_values)
+            ds["optimum_status"] = ("cycle", c_status)
+            ds["optimum_message"] = ("cycle", c_message)
+            obj_c, con_c = _objective_of(study, c_values, c_status, cycles, metrics)
+            ds["objective_confirmed"] = obj_c
+            if n_con:
+                ds["constraint_confirmed"] = (("constraint", "cycle"), con_c)
+            if state.fits:
+                confirmed = []
+                for metric, cycle in state.fits:
+                    i, j = cycles.index(cycle), metrics.index(metric)
+                    confirmed.append(c_values[i, j] if c_status[i] == "ok" else np.nan)
+                ds["optimum_confirmed"] = ("response", np.array(confirmed, dtype=float))
+
+    optimizer_info: dict[str, Any] = {}
+    if state.optimum is not None:
+        optimizer_info = {
+            "method": "SLSQP",
+            "success": bool(state.optimum.success),
+            "feasible": bool(state.optimum.feasible),
+            "message": state.optimum.message,
+            "n_starts": int(state.optimum.n_starts),
+        }
+    ds.attrs.update(
+        {
+            "title": f"fchv-dae study {study.name}",
+            "study_name": study.name,
+            "vehicle": study.vehicle,
+            "study_text": study.text,
+            "study_json": study.to_json(),
+            "objective_sense": study.objective.sense,
+            "objective_expr": study.objective.expr,
+            "design_method": state.design_method,
+            "design_model": study.design.model,
+            "design_log_det": float(state.log_det),
+            "package_version": package_version(),
+            "created": state.created,
+            "started": state.started,
+            "finished": state.finished,
+            "stage": state.stage,
+            "fit_error": state.fit_error,
+            "optimizer_json": json.dumps(optimizer_info),
+            "backend": state.backend,
+            "fixed_json": json.dumps(dict(study.fixed)),
+            "Conventions": "CF-1.8",
+        }
+    )
+    return ds
+
+
+def _float_or_nan(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _metrics_by_cycle(
+    values: np.ndarray, cycles: list[str], metrics: list[str]
+) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for i, c in enumerate(cycles):
+        row = values[i]
+        out[c] = {m: float(row[j]) for j, m in enumerate(metrics) if np.isfinite(row[j])}
+    return out
+
+
+def _objective_of(
+    study: Study, values: np.ndarray, status: np.ndarray, cycles: list[str], metrics: list[str]
+) -> tuple[float, np.ndarray]:
+    n_con = len(study.constraints)
+    if not all(s == "ok" for s in status):
+        return math.nan, np.full((n_con, len(cycles)), np.nan)
+    by_cycle = _metrics_by_cycle(values, cycles, metrics)
+    try:
+        return study.objective_value(by_cycle), study.constraint_margins(by_cycle)
+    except KeyError:
+        return math.nan, np.full((n_con, len(cycles)), np.nan)
+
+
+def _add_fits(ds: xr.Dataset, state: ArchiveState) -> None:
+    fits = list(state.fits.values())
+    keys = list(state.fits)
+    model = fits[0].model
+    responses = [f"{m}@{c}" for m, c in keys]
+    ds.coords["response"] = _str_array(responses)
+    ds.coords["term"] = _str_array(model.term_names)
+    ds["response_metric"] = ("response", _str_array([m for m, _ in keys]))
+    ds["response_cycle"] = ("response", _str_array([c for _, c in keys]))
+    ds["coef"] = (("response", "term"), np.array([f.coef for f in fits], dtype=float))
+    ds["coef"].attrs["description"] = "response-surface coefficients in coded units"
+    ds["term_powers"] = (("term", "variable"), model.powers.astype(np.int32))
+    for stat in ("n", "r2", "r2_adj", "r2_pred", "press", "rmse_loo", "rmse"):
+        dtype = np.int32 if stat == "n" else float
+        ds[f"fit_{stat}"] = ("response", np.array([getattr(f, stat) for f in fits], dtype=dtype))
+    if state.problem is not None:
+        ds["objective_coef"] = ("term", np.asarray(state.problem.objective_coef, dtype=float))
+        n_con = len(state.study.constraints)
+        if n_con:
+            coef = np.asarray(state.problem.constraint_coef, dtype=float).reshape(
+                n_con, len(state.study.cycles), model.n_terms
+            )
+            ds["constraint_coef"] = (("constraint", "cycle", "term"), coef)
+
+
+def write_archive(ds: xr.Dataset, path: str | Path) -> Path:
+    """Write ``ds`` to ``path`` atomically (temp file, fsync, :func:`os.replace`).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The archive.
+    path : str or pathlib.Path
+        Target file (``.nc``); its directory is created if missing.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / "a.nc"
+    >>> _ = write_archive(xr.Dataset({"x": ("i", [1.0, 2.0])}), p)
+    >>> load_archive(p)["x"].values.tolist()
+    [1.0, 2.0]
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        _fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def _fsync_file(path: Path) -> None:
+    with open(path, "rb+") as fh:
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def load_archive(path: str | Path) -> xr.Dataset:
+    """Read a study archive fully into memory (the file is closed on return).
+
+    Raises
+    ------
+    StudyError
+        The file is missing or not a readable netCDF file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise StudyError(f"study archive {str(path)!r}: no such file; run the study first")
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            return ds.load()
+    except (OSError, ValueError) as exc:
+        raise StudyError(
+            f"study archive {str(path)!r}: cannot be read as netCDF ({exc}); move it away "
+            f"or restart the study"
+        ) from None
+
+
+def read_records(
+    ds: xr.Dataset,
+) -> tuple[list[dict[str, float]], dict[tuple[int, str], RunRecord], dict[str, RunRecord],
+           dict[str, RunRecord], np.ndarray | None]:
+    """Finished runs stored in an archive (for resuming).
+
+    Returns
+    -------
+    points : list of dict
+        Design points ``{variable: value}`` (natural units), by run index.
+    records : dict
+        ``{(run, cycle): RunRecord}`` of finished runs.
+    baseline, confirm : dict
+        ``{cycle: RunRecord}`` of finished baseline and confirmation runs.
+    optimum : numpy.ndarray or None
+        The optimum the confirmation runs belong to.
+    """
+    names = [str(v) for v in ds["variable"].values]
+    cycles = [str(c) for c in ds["cycle"].values]
+    metrics = [str(m) for m in ds["metric"].values]
+    design = np.asarray(ds["design"].values, dtype=float).reshape(-1, len(names))
+    points = [dict(zip(names, row.tolist(), strict=True)) for row in design]
+    records: dict[tuple[int, str], RunRecord] = {}
+    values = ds["metrics"].values
+    status = ds["status"].values
+    message = ds["message"].values
+    elapsed = ds["elapsed_s"].values
+    for r in range(design.shape[0]):
+        for i, c in enumerate(cycles):
+            st = str(status[r, i])
+            if st in FINISHED:
+                records[(r, c)] = RunRecord(
+                    st, str(message[r, i]), _row_metrics(values[r, i], metrics),
+                    float(elapsed[r, i]),
+                )
+
+    def cycle_records(prefix: str) -> dict[str, RunRecord]:
+        out: dict[str, RunRecord] = {}
+        if f"{prefix}_status" not in ds:
+            return out
+        for i, c in enumerate(cycles):
+            st = str(ds[f"{prefix}_status"].values[i])
+            if st in FINISHED:
+                out[c] = RunRecord(
+                    st, str(ds[f"{prefix}_message"].values[i]),
+                    _row_metrics(ds[f"{prefix}_metrics"].values[i], metrics),
+                )
+        return out
+
+    optimum = np.asarray(ds["optimum"].values, dtype=float) if "optimum" in ds else None
+    return points, records, cycle_records("baseline"), cycle_records("optimum"), optimum
+
+
+def _row_metrics(row: np.ndarray, metrics: list[str]) -> dict[str, float]:
+    return {m: float(v) for m, v in zip(metrics, row, strict=True) if np.isfinite(v)}
+
+
+# --------------------------------------------------------------------------- presentation
+
+
+def _fmt(value: Any, digits: int = 5) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not math.isfinite(v):
+        return "-" if math.isnan(v) else str(v)
+    if v != 0 and (abs(v) >= 1e6 or abs(v) < 1e-3):
+        return f"{v:.{digits - 1}e}"
+    return f"{v:.{digits}g}"
+
+
+def _scalar(ds: xr.Dataset, name: str) -> float:
+    return float(ds[name].values) if name in ds else math.nan
+
+
+def summary_text(ds: xr.Dataset) -> str:
+    """A readable summary of a study archive.
+
+    Design size, failures, fit statistics, and the optimum next to the baseline
+    (default parameters) and the best design run.
+
+    Examples
+    --------
+    >>> print(summary_text(load_archive("study.nc")))  # doctest: +SKIP
+    """
+    a = ds.attrs
+    cycles = [str(c) for c in ds["cycle"].values]
+    names = [str(v) for v in ds["variable"].values]
+    weights = ds["cycle_weight"].values
+    status = ds["status"].values
+    lines = [
+        f"Study {a.get('study_name', '?')!r}: vehicle {a.get('vehicle', '?')}, cycles "
+        + ", ".join(f"{c} (weight {w:.3g})" for c, w in zip(cycles, weights, strict=True)),
+        f"Stage: {a.get('stage', '?')}; started {a.get('started', '?')}, finished "
+        f"{a.get('finished') or '-'}; fchv-dae {a.get('package_version', '?')}",
+    ]
+    n_runs = ds.sizes["run"]
+    n_terms = ds.sizes.get("term")
+    lines.append(
+        f"Design: {a.get('design_method', '?')}, {a.get('design_model', '?')} model"
+        + (f" ({n_terms} terms)" if n_terms else "")
+        + f", {n_runs} points x {len(cycles)} cycle(s) = {status.size} runs, "
+        f"{len(names)} variables, log det(X'X) = {_fmt(a.get('design_log_det'))}"
+    )
+    n_ok = int(np.sum(status == "ok"))
+    n_failed = int(np.sum(status == "failed"))
+    n_pending = int(status.size - n_ok - n_failed)
+    lines.append(f"Runs: {n_ok} ok, {n_failed} failed, {n_pending} pending")
+    shown = 0
+    for r in range(n_runs):
+        for i, c in enumerate(cycles):
+            if status[r, i] == "failed" and shown < 10:
+                lines.append(f"  run {r} on {c} failed: {ds['message'].values[r, i]}")
+                shown += 1
+    if n_failed > shown:
+        lines.append(f"  ... and {n_failed - shown} more failures")
+    if a.get("fit_error"):
+        lines.append(f"Fit failed: {a['fit_error']}")
+
+    if "coef" in ds:
+        lines.append("")
+        lines.append("Response surfaces (coded units):")
+        lines.append(
+            f"  {'response':<34} {'n':>4} {'R2':>8} {'adj R2':>8} {'pred R2':>8} "
+            f"{'LOO RMSE':>10}"
+        )
+        for k, resp in enumerate(ds["response"].values):
+            lines.append(
+                f"  {str(resp):<34} {int(ds['fit_n'].values[k]):>4} "
+                f"{_fmt(ds['fit_r2'].values[k], 4):>8} {_fmt(ds['fit_r2_adj'].values[k], 4):>8} "
+                f"{_fmt(ds['fit_r2_pred'].values[k], 4):>8} "
+                f"{_fmt(ds['fit_rmse_loo'].values[k], 4):>10}"
+            )
+
+    obj_meas = ds["objective_measured"].values
+    best_run = None
+    if np.isfinite(obj_meas).any():
+        order = np.where(np.isfinite(obj_meas), obj_meas, np.nan)
+        if a.get("objective_sense") == "maximize":
+            order = -order
+        if "constraint_measured" in ds:
+            feasible = np.all(ds["constraint_measured"].values >= 0, axis=(1, 2))
+            if feasible.any():
+                order = np.where(feasible, order, np.nan)
+        if np.isfinite(order).any():
+            best_run = int(np.nanargmin(order))
+
+    if "optimum" in ds:
+        info = json.loads(a.get("optimizer_json") or "{}")
+        lines.append("")
+        lines.append(
+            f"Optimum (SQP/{info.get('method', 'SLSQP')}, "
+            f"{'feasible' if info.get('feasible') else 'INFEASIBLE'} on the surfaces, "
+            f"{'converged' if info.get('success') else 'not converged'}, "
+            f"{info.get('n_starts', '?')} starts):"
+        )
+        lines.append(
+            f"  {'variable':<24} {'optimum':>12} {'baseline':>12} {'best run':>12} "
+            f"{'min':>10} {'max':>10}"
+        )
+        for v, name in enumerate(names):
+            best = ds["design"].values[best_run, v] if best_run is not None else math.nan
+            lines.append(
+                f"  {name:<24} {_fmt(ds['optimum'].values[v]):>12} "
+                f"{_fmt(ds['parameter_default'].values[v]):>12} {_fmt(best):>12} "
+                f"{_fmt(ds['variable_min'].values[v]):>10} {_fmt(ds['variable_max'].values[v]):>10}"
+            )
+    lines.append("")
+    sense = a.get("objective_sense", "minimize")
+    pred = _scalar(ds, "objective_predicted")
+    conf = _scalar(ds, "objective_confirmed")
+    base = _scalar(ds, "objective_baseline")
+    best_val = obj_meas[best_run] if best_run is not None else math.nan
+    err = (conf - pred) / abs(conf) * 100 if math.isfinite(conf) and conf != 0 else math.nan
+    lines.append(f"Objective: {sense} {a.get('objective_expr', '?')} (weight-averaged)")
+    lines.append(
+        f"  predicted {_fmt(pred)}, confirmed {_fmt(conf)}"
+        + (f" (prediction error {err:+.2f} %)" if math.isfinite(err) else "")
+        + f", baseline {_fmt(base)}"
+        + (f", best design run {best_run}: {_fmt(best_val)}" if best_run is not None else "")
+    )
+    if math.isfinite(conf) and math.isfinite(base) and base != 0:
+        lines.append(f"  confirmed optimum vs baseline: {(conf - base) / abs(base) * 100:+.2f} %")
+    if "constraint" in ds.dims:
+        lines.append("Constraints (margin >= 0 holds):")
+        for j, expr in enumerate(ds["constraint_expr"].values):
+            for i, c in enumerate(cycles):
+                parts = []
+                for label, var in (
+                    ("predicted", "constraint_predicted"),
+                    ("confirmed", "constraint_confirmed"),
+                    ("baseline", "constraint_baseline"),
+                ):
+                    if var in ds:
+                        parts.append(f"{label} {_fmt(ds[var].values[j, i])}")
+                lines.append(f"  {expr} on {c}: " + (", ".join(parts) or "-"))
+    if "optimum_predicted" in ds:
+        lines.append("Responses at the optimum:")
+        lines.append(f"  {'response':<34} {'predicted':>12} {'confirmed':>12}")
+        conf_vals = (
+            ds["optimum_confirmed"].values
+            if "optimum_confirmed" in ds
+            else np.full(ds.sizes["response"], np.nan)
+        )
+        for k, resp in enumerate(ds["response"].values):
+            lines.append(
+                f"  {str(resp):<34} {_fmt(ds['optimum_predicted'].values[k]):>12} "
+                f"{_fmt(conf_vals[k]):>12}"
+            )
+        if "optimum_status" in ds:
+            for i, c in enumerate(cycles):
+                if str(ds["optimum_status"].values[i]) == "failed":
+                    lines.append(
+                        f"  confirmation on {c} failed: {ds['optimum_message'].values[i]}"
+                    )
+    return "\n".join(lines) + "\n"
+
+
+def _surface(ds: xr.Dataset) -> PolynomialModel:
+    names = [str(v) for v in ds["variable"].values]
+    return PolynomialModel.from_powers(ds["term_powers"].values, names)
+
+
+def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
+    """Plot a finished study to an image file (matplotlib, Agg canvas).
+
+    Panels: for every response, the surface's prediction against the simulated value at
+    each successful run (with the confirmation run starred); for every variable, the
+    objective surface along that variable through the optimum, the other variables held
+    at the optimum, predicted-infeasible stretches shaded.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A study archive with response surfaces (``coef``).
+    path : str or pathlib.Path
+        Output file; the format follows the suffix (``.png``, ``.pdf``, ``.svg``).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if "coef" not in ds:
+        raise StudyError(
+            f"plot: the archive has no response surfaces yet (stage "
+            f"{ds.attrs.get('stage', '?')!r}); finish the study first"
+        )
+    model = _surface(ds)
+    names = list(model.names)
+    responses = [str(r) for r in ds["response"].values]
+    cycles = [str(c) for c in ds["cycle"].values]
+    metrics = [str(m) for m in ds["metric"].values]
+    n_panels = len(responses) + (len(names) if "optimum_coded" in ds else 0)
+    ncols = min(4, max(1, n_panels))
+    nrows = math.ceil(n_panels / ncols)
+    fig = Figure(figsize=(4.0 * ncols, 3.4 * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    X = model.matrix(ds["design_coded"].values)
+    status = ds["status"].values
+    panel = 0
+    for k, resp in enumerate(responses):
+        panel += 1
+        ax = fig.add_subplot(nrows, ncols, panel)
+        metric = str(ds["response_metric"].values[k])
+        cycle = str(ds["response_cycle"].values[k])
+        i, j = cycles.index(cycle), metrics.index(metric)
+        ok = status[:, i] == "ok"
+        sim = ds["metrics"].values[ok, i, j]
+        pred = X[ok] @ ds["coef"].values[k]
+        ax.plot(sim, pred, "o", ms=4, label="design runs")
+        if "optimum_confirmed" in ds and np.isfinite(ds["optimum_confirmed"].values[k]):
+            ax.plot(
+                ds["optimum_confirmed"].values[k], ds["optimum_predicted"].values[k], "r*",
+                ms=12, label="optimum",
+            )
+        finite = np.concatenate([sim, pred])
+        finite = finite[np.isfinite(finite)]
+        if finite.size:
+            lo_, hi_ = float(finite.min()), float(finite.max())
+            ax.plot([lo_, hi_], [lo_, hi_], "k--", lw=0.8)
+        ax.set_xlabel(f"simulated {metric}")
+        ax.set_ylabel("predicted")
+        ax.set_title(f"{resp}  R²={_fmt(ds['fit_r2'].values[k], 4)}", fontsize=9)
+        ax.legend(fontsize=7)
+    if "optimum_coded" in ds and "objective_coef" in ds:
+        x_opt = ds["optimum_coded"].values
+        lo = ds["variable_min"].values
+        hi = ds["variable_max"].values
+        obj = ds["objective_coef"].values
+        con = (
+            ds["constraint_coef"].values.reshape(-1, model.n_terms)
+            if "constraint_coef" in ds
+            else np.zeros((0, model.n_terms))
+        )
+        t = np.linspace(-1.0, 1.0, 201)
+        for v, name in enumerate(names):
+            panel += 1
+            ax = fig.add_subplot(nrows, ncols, panel)
+            pts = np.repeat(x_opt[None, :], t.size, axis=0)
+            pts[:, v] = t
+            F = model.matrix(pts)
+            natural = lo[v] + (t + 1.0) * 0.5 * (hi[v] - lo[v])
+            ax.plot(natural, F @ obj, "b-", lw=1.5)
+            if con.shape[0]:
+                infeasible = np.any(F @ con.T < 0.0, axis=1)
+                if infeasible.any():
+                    ymin, ymax = ax.get_ylim()
+                    ax.fill_between(natural, ymin, ymax, where=infeasible, color="0.85",
+                                    label="predicted infeasible")
+                    ax.set_ylim(ymin, ymax)
+                    ax.legend(fontsize=7)
+            ax.axvline(float(ds["optimum"].values[v]), color="r", lw=0.8)
+            ax.set_xlabel(name)
+            ax.set_ylabel(f"{ds.attrs.get('objective_expr', 'objective')}")
+            ax.set_title("objective slice through the optimum", fontsize=9)
+    fig.suptitle(f"study {ds.attrs.get('study_name', '')}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path

@@ -1,0 +1,147 @@
+"""Flattening and structural diagnostics."""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
+from fchv_dae.core import System, compile_model, flatten
+from fchv_dae.errors import (
+    ConnectorError,
+    HigherIndexError,
+    OverdeterminedError,
+    ParameterError,
+    SingularError,
+    UnderdeterminedError,
+)
+
+
+def test_flat_names_and_counts(rc):
+    flat = flatten(rc)
+    assert flat.states == ["c.v"]
+    assert "r.i" in flat.algebraics or "r.i" in flat.aliases
+    c = flat.counts()
+    # square: one equation per unknown (der(c.v) plus algebraics)
+    assert c["equations"] == c["states"] + c["algebraics"]
+    assert flat.structure.index == 1
+    assert flat.aliases["gnd.p.v"] == 0
+    # potentials of one connection set are aliases of one representative
+    rep = flat.aliases.get("r.n.v")
+    assert rep in (sp.Symbol("c.p.v"), sp.Symbol("c.v")) or "r.n.v" not in flat.aliases
+
+
+def test_unconnected_pin_is_named():
+    s = System("s", src=ConstantVoltage(V=1.0), r=Resistor(), gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.src.n, s.gnd.p)
+    with pytest.raises(ConnectorError, match=r"r\.n"):
+        flatten(s)
+
+
+def test_missing_ground_is_underdetermined():
+    s = System("s", src=ConstantVoltage(V=1.0), r=Resistor(), c=Capacitor())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.c.n, s.src.n)
+    with pytest.raises(UnderdeterminedError, match="Ground is missing") as ei:
+        flatten(s)
+    assert ei.value.variables
+
+
+def test_two_sources_fixing_one_potential_is_singular():
+    s = System("s", a=ConstantVoltage(V=10.0), b=ConstantVoltage(V=5.0), r=Resistor(),
+               gnd=Ground())
+    s.connect(s.a.p, s.b.p, s.r.p)
+    s.connect(s.a.n, s.b.n, s.r.n, s.gnd.p)
+    with pytest.raises(SingularError, match="two sources") as ei:
+        flatten(s)
+    assert any("a.V" in e for e in ei.value.equations)
+    assert any("b.V" in e for e in ei.value.equations)
+
+
+class _OverResistor(Resistor):
+    """A resistor that also (wrongly) fixes its current: one equation too many."""
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.i, 1.0 + 0 * self.R)]
+
+
+class _UnderResistor(Resistor):
+    """A resistor that forgot Ohm's law: one equation too few."""
+
+    def equations(self):
+        return super().equations()[:-1]
+
+
+def _circuit(r):
+    s = System("s", src=ConstantVoltage(V=1.0), r=r, c=Capacitor(), gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.c.n, s.src.n, s.gnd.p)
+    return s
+
+
+def test_overdetermined_names_the_competing_equations():
+    with pytest.raises(OverdeterminedError, match="over-determined") as ei:
+        flatten(_circuit(_OverResistor()))
+    assert any("r.R" in e or "r" in e for e in ei.value.equations)
+
+
+def test_underdetermined_names_the_free_variables():
+    with pytest.raises(UnderdeterminedError, match="under-determined") as ei:
+        flatten(_circuit(_UnderResistor()))
+    assert ei.value.variables
+
+
+def test_two_capacitors_in_parallel_is_higher_index():
+    s = System("s", src=ConstantVoltage(V=1.0), r=Resistor(), c1=Capacitor(), c2=Capacitor(),
+               gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c1.p, s.c2.p)
+    s.connect(s.src.n, s.c1.n, s.c2.n, s.gnd.p)
+    with pytest.raises(HigherIndexError, match="index 2") as ei:
+        flatten(s)
+    assert set(ei.value.variables) == {"c1.v", "c2.v"}
+    flat = flatten(s, check=False)
+    assert flat.structure.index == 2
+    assert flat.structure.differentiate  # Pantelides names the constraint to differentiate
+
+
+def test_unknown_parameter_and_bad_value(rc):
+    with pytest.raises(ParameterError, match="has no parameter"):
+        Resistor(Q=1.0)
+    m = compile_model(rc)
+    with pytest.raises(ParameterError, match="did you mean r.R"):
+        m.simulate([0, 1], params={"r.r": 2.0})
+    with pytest.raises(ParameterError, match="not finite"):
+        m.simulate([0, 1], params={"r.R": float("nan")})
+    with pytest.raises(ParameterError, match="outside its bounds"):
+        m.simulate([0, 1], params={"r.R": -1.0})
+    with pytest.raises(ParameterError, match="strictly increasing"):
+        m.simulate([0, 1, 1])
+
+
+def test_blt_blocks_cover_all_equations(rc):
+    flat = flatten(rc)
+    blocks = flat.structure.blocks
+    assert sorted(i for b in blocks for i in b) == list(range(len(flat.equations)))
+
+
+def test_sympy_and_casadi_residuals_agree(hyst):
+    """The CasADi translation evaluates the same residual as sympy (1e-12)."""
+    m = compile_model(hyst)
+    flat = m.flat
+    rng = np.random.default_rng(0)
+    syms = ([sp.Symbol(n) for n in m.x_names]
+            + [sp.Symbol(f"der({n})") for n in m.x_names]
+            + [sp.Symbol(n) for n in flat.algebraics]
+            + [sp.Symbol(n) for n in m.p_names] + [sp.Symbol(n) for n in m.d_names])
+    res_sym = sp.lambdify(syms, [e.residual for e in flat.equations], "math")
+    for _ in range(20):
+        x = rng.normal(size=len(m.x_names))
+        zz = rng.normal(size=len(m.full_names))
+        p = rng.uniform(0.5, 2.0, size=len(m.p_names))
+        d = rng.integers(0, 2, size=len(m.d_names)).astype(float)
+        ref = np.array(res_sym(*x, *zz, *p, *d), dtype=float)
+        got = np.array(m.res_fun(x, zz, p, d, [], [], 0.0)).ravel()
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
