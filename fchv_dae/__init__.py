@@ -5,3 +5,8 @@ hybrid DAE that CasADi/IDAS integrates with located mode events.
 """
 
 __version__ = "0.1.0"
+
+from . import cycles, vehicles  # noqa: E402
+from .simulation import simulate  # noqa: E402
+
+__all__ = ["__version__", "cycles", "simulate", "vehicles"]

@@ -42,7 +42,7 @@ class Connector:
     def __getattr__(self, item):
         if item.startswith("_"):
             raise AttributeError(item)
-        if item in (self.potential[0], self.flow[0]):
+        if item == self.potential[0] or (self.flow is not None and item == self.flow[0]):
             return sp.Symbol(f"{self.path}.{item}")
         raise AttributeError(f"{type(self).__name__} has no variable {item!r}")
 
@@ -82,6 +82,21 @@ class TFlange(Connector):
     potential = ("v", "m/s", "velocity")
     flow = ("f", "N", "force acting on the component")
     domain = "translational"
+
+
+class RealSignal(Connector):
+    """Causal-free signal connector: one potential ``u`` and no flow.
+
+    Connecting signals only equates their values (Modelica RealInput/RealOutput).
+    """
+
+    potential = ("u", "1", "signal value")
+    flow = None
+    domain = "signal"
+
+    @property
+    def flw(self):  # pragma: no cover - signals have no flow
+        raise AttributeError("a RealSignal has no flow variable")
 
 
 class Port:

@@ -77,9 +77,9 @@ def hysteresis(name: str, switch: sp.Symbol, signal, low, high) -> list[When]:
     >>> import sympy as sp
     >>> ev = hysteresis("vc", sp.Symbol("on"), sp.Symbol("v"), 4.0, 6.0)
     >>> [e.name for e in ev]
-    ['vc>6.0', 'vc<4.0']
+    ['vc:on', 'vc:off']
     """
     return [
-        When(f"{name}>{high}", signal - high, +1, {switch: 1}, condition=sp.Eq(switch, 0)),
-        When(f"{name}<{low}", signal - low, -1, {switch: 0}, condition=sp.Eq(switch, 1)),
+        When(f"{name}:on", signal - high, +1, {switch: 1}, condition=sp.Eq(switch, 0)),
+        When(f"{name}:off", signal - low, -1, {switch: 0}, condition=sp.Eq(switch, 1)),
     ]

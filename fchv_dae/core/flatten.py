@@ -229,12 +229,15 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
                 inputs[full] = table
                 info[full] = VarInfo(full, "input", d.unit, d.description, None, d.bounds, cpath)
             elif isinstance(d, Variable):
+                val = comp.value(lname)
+                if callable(val):  # start value as an expression of the component's symbols
+                    val = sp.sympify(val(comp))
                 info[full] = VarInfo(full, "algebraic", d.unit, d.description,
-                                     comp.value(lname), d.bounds, cpath)
-                start_raw[full] = (comp.value(lname), cpath)
+                                     val, d.bounds, cpath)
+                start_raw[full] = (val, cpath)
         for cname, con in comp.connectors().items():
             connectors[con.path] = con
-            for (vn, unit, desc) in (con.potential, con.flow):
+            for (vn, unit, desc) in [q for q in (con.potential, con.flow) if q is not None]:
                 full = f"{con.path}.{vn}"
                 info[full] = VarInfo(full, "algebraic", unit, f"{desc} ({con.path})", 0.0,
                                      (None, None), cpath)
@@ -281,7 +284,8 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
     unconnected = []
     for members in sets.values():
         if len(members) == 1:
-            unconnected.append(members[0])
+            if connectors[members[0]].flow is not None:  # an unconnected signal is fine
+                unconnected.append(members[0])
             continue
         members = sorted(members, key=lambda s: (s.count("."), s))
         conn_sets.append(members)
@@ -292,8 +296,9 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
         origin = "connect(" + ", ".join(members) + ")"
         for m in members[1:]:
             equations.append(FlatEquation(connectors[m].pot, c0.pot, origin))
-        equations.append(FlatEquation(sp.Add(*[connectors[m].flw for m in members]),
-                                      sp.Integer(0), origin))
+        if c0.flow is not None:
+            equations.append(FlatEquation(sp.Add(*[connectors[m].flw for m in members]),
+                                          sp.Integer(0), origin))
     if unconnected:
         lst = ", ".join(sorted(unconnected))
         raise ConnectorError(
@@ -439,8 +444,8 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
             start[n] = sp.Float(float(val if val is not None else 0.0))
         if start[n].is_number:
             guess[n] = float(start[n])
-        elif isinstance(start[n], sp.Symbol) and start[n].name in params:
-            guess[n] = params[start[n].name]
+        elif start[n].free_symbols <= {sp.Symbol(k) for k in params}:
+            guess[n] = float(start[n].subs({sp.Symbol(k): v for k, v in params.items()}))
         else:
             guess[n] = 0.0
 

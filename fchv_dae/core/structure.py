@@ -356,7 +356,7 @@ def causalize(flat, structure: Structure | None = None) -> list[tuple]:
             name = st.unknowns[st.matching[i]]
             v = sp.Symbol(name)
             r = flat.equations[i].residual
-            if not r.has(sp.Piecewise):
+            if not any(pw.has(v) for pw in r.atoms(sp.Piecewise)):
                 a = sp.diff(r, v)
                 if not a.has(v) and _positive_coefficient(sp.factor_terms(a), positive):
                     b = r.xreplace({v: sp.Integer(0)})

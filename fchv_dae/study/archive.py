@@ -39,6 +39,7 @@ during a write leaves the previous archive intact.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -408,7 +409,8 @@ def write_archive(ds: xr.Dataset, path: str | Path) -> Path:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        with _local_io():
+            ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
         _fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -416,6 +418,20 @@ def write_archive(ds: xr.Dataset, path: str | Path) -> Path:
         raise
     _fsync_dir(path.parent)
     return path
+
+
+def _local_io() -> contextlib.AbstractContextManager:
+    """Plain thread locks for file I/O even while a Dask client is the default scheduler.
+
+    xarray guards netCDF access with a *distributed* lock when a ``distributed.Client``
+    is active, which costs a scheduler round trip per variable; the archive holds
+    in-memory numpy data only, so the synchronous scheduler's local locks suffice.
+    """
+    try:
+        import dask
+    except ImportError:  # pragma: no cover - dask is a dependency
+        return contextlib.nullcontext()
+    return dask.config.set(scheduler="synchronous")
 
 
 def _fsync_file(path: Path) -> None:
@@ -449,7 +465,7 @@ def load_archive(path: str | Path) -> xr.Dataset:
     if not path.exists():
         raise StudyError(f"study archive {str(path)!r}: no such file; run the study first")
     try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
+        with _local_io(), xr.open_dataset(path, engine="netcdf4") as ds:
             return ds.load()
     except (OSError, ValueError) as exc:
         raise StudyError(
@@ -741,7 +757,13 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
         finite = finite[np.isfinite(finite)]
         if finite.size:
             lo_, hi_ = float(finite.min()), float(finite.max())
+            if hi_ - lo_ <= 1e-9 * max(abs(hi_), 1e-300):  # a constant response
+                pad = 0.01 * max(abs(hi_), 1.0)
+                lo_, hi_ = lo_ - pad, hi_ + pad
+                ax.set_xlim(lo_, hi_)
+                ax.set_ylim(lo_, hi_)
             ax.plot([lo_, hi_], [lo_, hi_], "k--", lw=0.8)
+        ax.ticklabel_format(useOffset=False)
         ax.set_xlabel(f"simulated {metric}")
         ax.set_ylabel("predicted")
         ax.set_title(f"{resp}  R²={_fmt(ds['fit_r2'].values[k], 4)}", fontsize=9)
@@ -766,7 +788,9 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
             natural = lo[v] + (t + 1.0) * 0.5 * (hi[v] - lo[v])
             ax.plot(natural, F @ obj, "b-", lw=1.5)
             if con.shape[0]:
-                infeasible = np.any(F @ con.T < 0.0, axis=1)
+                # a margin within round-off of zero (an active constraint) is feasible
+                tol = 1e-9 * np.maximum(np.abs(con).sum(axis=1), 1e-300)
+                infeasible = np.any(F @ con.T < -tol, axis=1)
                 if infeasible.any():
                     ymin, ymax = ax.get_ylim()
                     ax.fill_between(natural, ymin, ymax, where=infeasible, color="0.85",

@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import pickle
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -277,6 +278,7 @@ def run_study(
     progress: bool = True,
     *,
     restart: bool = False,
+    retry_failed: bool = False,
     known_paths: Any = None,
     known_cycles: Any = None,
 ) -> xr.Dataset:
@@ -302,8 +304,12 @@ def run_study(
     progress : bool
         Show a tqdm progress bar on stderr (only when stderr is a terminal).
     restart : bool
-        Discard an existing archive of a *different* study definition instead of
-        raising.
+        Start over: ignore and overwrite an existing archive at ``out_path`` (needed
+        when the study definition changed or the file is unreadable; without it, an
+        archive of the same study is resumed).
+    retry_failed : bool
+        When resuming, evaluate again the runs that failed before (by default a failed
+        run is finished, like a successful one, and is not repeated).
     known_paths : iterable, mapping or callable, optional
         Parameter paths to validate against (a mapping also gives the defaults shown
         next to the optimum); default: the vehicle registry's parameter table.
@@ -320,6 +326,21 @@ def run_study(
     StudyError
         Invalid study, a changed study without ``restart``, an unreadable archive, or
         too few successful runs to fit the model (the runs are archived first).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> study = Study.from_dict({
+    ...     "study": {"name": "demo", "vehicle": "toy", "cycles": ["NEDC"], "baseline": False},
+    ...     "variables": {"hcu.p_threshold": {"min": 2000.0, "max": 10000.0}},
+    ...     "objective": {"minimize": "h2_consumed_g"},
+    ...     "design": {"model": "quadratic", "points": 5}})
+    >>> def toy(params, cycle, vehicle):
+    ...     return {"h2_consumed_g": 100 + ((params["hcu.p_threshold"] - 6500) / 1000) ** 2}
+    >>> ds = run_study(study, tempfile.mkdtemp() + "/demo.nc", evaluate=toy, progress=False,
+    ...                known_paths=["hcu.p_threshold"], known_cycles=["NEDC"])
+    >>> round(float(ds["optimum"][0]), 3), round(float(ds["objective_confirmed"]), 6)
+    (6500.0, 100.0)
     """
     if not isinstance(study, Study):
         study = Study.from_toml(study)
@@ -331,6 +352,15 @@ def run_study(
     out_path = Path(out_path)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudyError(f"workers: must be an integer >= 1, got {workers!r}")
+
+    if workers > 1 and client is None and scheduler is None:
+        try:
+            pickle.dumps(evaluate)
+        except Exception as exc:
+            raise StudyError(
+                f"evaluate: {evaluate!r} cannot be pickled ({exc}), so it cannot run in a "
+                f"process pool; use a module-level function, or workers=1"
+            ) from None
 
     d = study.design
     design = generate_design(
@@ -348,7 +378,7 @@ def run_study(
         created=started,
         started=started,
     )
-    prior_optimum = _resume(state, out_path, restart)
+    prior_optimum = _resume(state, out_path, restart, retry_failed)
 
     required = tuple(study.response_metrics)
     point_dicts = [_as_params(study, row) for row in state.natural]
@@ -432,21 +462,19 @@ def _as_params(study: Study, row: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _resume(state: ArchiveState, out_path: Path, restart: bool) -> np.ndarray | None:
+def _resume(
+    state: ArchiveState, out_path: Path, restart: bool, retry_failed: bool = False
+) -> np.ndarray | None:
     """Merge the finished runs of an existing archive into ``state``."""
-    if not out_path.exists():
+    if restart or not out_path.exists():
         return None
     study = state.study
     try:
         old = load_archive(out_path)
     except StudyError as exc:
-        if restart:
-            return None
         raise StudyError(f"{exc} (or pass restart=True to overwrite it)") from None
     old_json = old.attrs.get("study_json")
     if old_json != study.to_json():
-        if restart:
-            return None
         raise StudyError(
             f"study archive {str(out_path)!r} belongs to a different study definition "
             f"({_changed_tables(old_json, study)} changed); pass restart=True (fchv study "
@@ -457,6 +485,8 @@ def _resume(state: ArchiveState, out_path: Path, restart: bool) -> np.ndarray | 
     names = study.variable_names
     pool: dict[tuple[tuple[float, ...], str], list[RunRecord]] = {}
     for (r, cycle), rec in records.items():
+        if retry_failed and rec.status == "failed":
+            continue
         key = (_point_key(points[r][n] for n in names), cycle)
         pool.setdefault(key, []).append(rec)
     for r, row in enumerate(state.natural):
@@ -480,8 +510,9 @@ def _resume(state: ArchiveState, out_path: Path, restart: bool) -> np.ndarray | 
         state.natural = np.vstack([state.natural, np.array(pk, dtype=float)[None, :]])
         for cycle, rec in recs.items():
             state.records[(r, cycle)] = rec
-    state.baseline.update(baseline)
-    state.confirm.update(confirm)
+    keep = (lambda rec: rec.status == "ok") if retry_failed else (lambda rec: True)
+    state.baseline.update({c: rec for c, rec in baseline.items() if keep(rec)})
+    state.confirm.update({c: rec for c, rec in confirm.items() if keep(rec)})
     return optimum
 
 

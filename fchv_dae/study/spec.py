@@ -62,7 +62,13 @@ from typing import Any
 import numpy as np
 
 from fchv_dae.errors import StudyError
-from fchv_dae.study.doe import DESIGN_METHODS, MODEL_KINDS, n_terms, variable_levels
+from fchv_dae.study.doe import (
+    DESIGN_METHODS,
+    MAX_CANDIDATES,
+    MODEL_KINDS,
+    n_terms,
+    variable_levels,
+)
 
 __all__ = [
     "KNOWN_METRICS",
@@ -666,6 +672,8 @@ class Study:
             value = getattr(d, key)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise StudyError(f"design.{key}: must be an integer, got {value!r}")
+        if d.seed < 0:
+            raise StudyError(f"design.seed: {d.seed} is negative; use an integer >= 0")
         if d.levels < 2:
             raise StudyError(f"design.levels: {d.levels} is below 2; use at least 2 (3 for "
                              f"a quadratic model)")
@@ -690,6 +698,22 @@ class Study:
                     f"design.points: a full-factorial design on this grid has "
                     f"{self.n_points} points, not {d.points}; remove design.points or set it "
                     f"to {self.n_points}"
+                )
+        if d.method in ("d-optimal", "full-factorial"):
+            grid = 1
+            for v in self.variables:
+                grid *= variable_levels(v, d.levels).size
+            if grid > MAX_CANDIDATES:
+                raise StudyError(
+                    f"design.levels: the candidate grid has {grid} points (more than "
+                    f"{MAX_CANDIDATES}); lower design.levels or a variable's levels, or use "
+                    f'method = "latin-hypercube"'
+                )
+            if d.method == "d-optimal" and not d.replicates and self.n_points > grid:
+                raise StudyError(
+                    f"design.points: {self.n_points} points but the candidate grid has only "
+                    f"{grid} distinct points; raise design.levels, lower design.points or set "
+                    f"design.replicates = true"
                 )
         if self.n_points < p:
             raise StudyError(

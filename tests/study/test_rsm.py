@@ -73,7 +73,7 @@ def test_fit_errors():
     with pytest.raises(StudyError, match="only 5 usable runs for the 10 model terms"):
         fit_response(x[:5], np.ones(5), model, "h2@NEDC")
     with pytest.raises(StudyError, match="rank deficient"):
-        same_a = x[x[:, 0] == 0.0]  # a constant: its terms cannot be separated
-        fit_response(same_a, np.ones(len(same_a)), model)
+        two_a = x[x[:, 0] != 0.0]  # two levels of a: a^2 is aliased with the intercept
+        fit_response(two_a, np.ones(len(two_a)), model)
     with pytest.raises(StudyError, match="non-finite"):
         fit_response(x, np.full(len(x), np.nan), model)

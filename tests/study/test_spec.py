@@ -110,8 +110,8 @@ def test_unknown_key_names_the_table():
         Study.from_dict(make(design__pionts=30))
     with pytest.raises(StudyError, match=r"unknown key 'integr' in \[variables\] entry "
                                          r"'stack.n_cells'.*'integer'"):
-        Study.from_dict(make(variables__stack_n={"min": 1, "max": 2}) | {"variables": {
-            "stack.n_cells": {"min": 80, "max": 160, "integr": True}}})
+        Study.from_dict(make(variables={"stack.n_cells": {"min": 80, "max": 160,
+                                                          "integr": True}}))
     with pytest.raises(StudyError, match="unknown key 'optimiser' in the top level"):
         Study.from_dict(make(optimiser={"method": "sqp"}))
     with pytest.raises(StudyError, match=r"unknown key 'vehicles' in \[study\]"):
@@ -119,7 +119,8 @@ def test_unknown_key_names_the_table():
 
 
 def test_unknown_parameter_path_suggests_close_matches():
-    s = Study.from_dict(make(variables={"hcu.p_treshold": {"min": 2000.0, "max": 10800.0}}))
+    s = Study.from_dict(make(variables={"hcu.p_treshold": {"min": 2000.0, "max": 10800.0},
+                                        "stack.n_cells": {"min": 80, "max": 160}}))
     with pytest.raises(StudyError, match=r"variables: unknown parameter path 'hcu.p_treshold'"
                                          r".*did you mean 'hcu.p_threshold'"):
         s.check(known_paths=PATHS, known_cycles=KNOWN_CYCLES)
@@ -206,7 +207,25 @@ def test_other_structural_errors():
         Study.from_dict(make(study__cycles=["NEDC", "NEDC"]))
     with pytest.raises(StudyError, match="full-factorial design on this grid has 25 points"):
         Study.from_dict(make(design={"method": "full-factorial", "points": 30}))
+    with pytest.raises(StudyError, match="candidate grid has only 25 distinct points"):
+        Study.from_dict(make(design={"points": 26}))
+    with pytest.raises(StudyError, match="design.seed: -1 is negative"):
+        Study.from_dict(make(design__seed=-1))
     with pytest.raises(StudyError, match="needs at least 3 levels"):
         Study.from_dict(make(design={"model": "quadratic", "levels": 2, "points": 8}))
     with pytest.raises(StudyError, match="cannot be read"):
         Study.from_toml(ROOT / "studies" / "no_such_study.toml")
+
+
+def test_default_cycle_check_uses_the_cycle_registry():
+    pytest.importorskip("fchv_dae.cycles")
+    Study.from_dict(make(study__cycles=["NEDC", "WLTC3b"])).check(known_paths=PATHS)
+    with pytest.raises(StudyError, match=r"unknown drive cycle 'NEDX'.*known cycles: NEDC"):
+        Study.from_dict(make(study__cycles=["NEDX"])).check(known_paths=PATHS)
+
+
+def test_toml_text_round_trip_with_awkward_strings():
+    s = Study.from_dict(make(study__description='Stack "B" — 2011\nsecond line\ttab'))
+    text = s.to_toml_text()
+    assert Study.from_toml(text) == s
+    assert Study.from_toml(text).description == 'Stack "B" — 2011\nsecond line\ttab'

@@ -1,0 +1,87 @@
+"""NiMH battery: the paper's Shepherd-type generic model (paper Fig. 3-4).
+
+Simulink generic battery model, 2007 form (Tremblay, Dessaint & Dekkiche,
+IEEE VPPC 2007), one equation for charge and discharge, constant internal
+resistance (the paper's assumptions). Spec: ``shared/spec/MODEL.md`` sec. 3.
+
+Equations::
+
+    d(it)/dt = i/3600                   it: extracted charge [A*h], i > 0 discharging
+    Q        = q_factor * Q_rated       (paper's SOC equation: Q = 1.05 * 6.5 A*h)
+    E        = E0 - K Q/(Q - it) + A exp(-B it)
+    V_batt   = E - R i
+    SOC      = 1 - it/Q                 (fraction; the paper plots 100*SOC in %)
+
+A terminal event stops the simulation with
+:class:`~fchv_dae.errors.TerminalEventError` when SOC falls to ``soc_min``
+(before ``Q - it`` reaches zero and ``E`` becomes singular).
+
+Connectors: p, n (Pin; discharge current flows out of p). States: it [A*h],
+e_chem [J] (open-circuit energy delivered, integral of E*i), e_loss [J]
+(R*i^2). Parameters: E0 [V], R [ohm], K [V], A [V], B [1/(A*h)], Q_rated
+[A*h], q_factor [-], soc0 [-], soc_min [-].
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..core import POSITIVE, Component, Parameter, Pin, Port, RealSignal, Variable, When, der
+
+
+class Battery(Component):
+    """Generic NiMH battery of the paper (200 V nominal, 6.5 A*h rated)."""
+
+    p = Port(Pin, "positive terminal")
+    n = Port(Pin, "negative terminal")
+    soc_out = Port(RealSignal, "state of charge [-]")
+
+    E0 = Parameter(214.023, "V", "battery constant voltage (paper Fig. 4)")
+    R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=(0.0, None))
+    K = Parameter(3.125, "V", "polarisation voltage (paper Fig. 4)", bounds=(0.0, None))
+    A = Parameter(24.0, "V", "exponential zone amplitude (paper Fig. 4)")
+    B = Parameter(2.3077, "1/(A*h)", "exponential zone time constant inverse (paper Fig. 4)")
+    Q_rated = Parameter(6.5, "A*h", "rated capacity (paper Table 1)", bounds=POSITIVE)
+    q_factor = Parameter(1.05, "1", "maximum/rated capacity (paper SOC equation)",
+                         bounds=POSITIVE)
+    soc0 = Parameter(0.7, "1", "initial state of charge (spec sec. 8 choice: 70 %)",
+                     bounds=(0.0, 1.0))
+    soc_min = Parameter(0.01, "1", "SOC at which the simulation stops: battery empty (choice)",
+                        bounds=(0.0, 1.0))
+    s_per_h = Parameter(3600.0, "s/h", "seconds per hour", bounds=POSITIVE)
+
+    it = Variable(lambda c: (1 - c.soc0) * c.q_factor * c.Q_rated, "A*h",
+                  "extracted charge")
+    i = Variable(0.0, "A", "battery current (> 0 discharging)")
+    v = Variable(210.0, "V", "terminal voltage V_batt")
+    e = Variable(210.0, "V", "no-load voltage E")
+    soc = Variable(0.7, "1", "state of charge (fraction)")
+    p_elec = Variable(0.0, "W", "terminal power V_batt*i (> 0 discharging)")
+    e_chem = Variable(0.0, "J", "no-load energy delivered: integral of E*i")
+    e_loss = Variable(0.0, "J", "resistive loss: integral of R*i^2")
+
+    @property
+    def Q(self):
+        """Maximum capacity Q = q_factor * Q_rated [A*h] (a sympy expression)."""
+        return self.q_factor * self.Q_rated
+
+    def equations(self):
+        Q, it, i = self.Q, self.it, self.i
+        return [
+            sp.Eq(self.p.i + self.n.i, 0),
+            sp.Eq(self.i, -self.p.i),
+            sp.Eq(self.v, self.p.v - self.n.v),
+            sp.Eq(self.s_per_h * der(it), i),
+            sp.Eq(self.e, self.E0 - self.K * Q / (Q - it) + self.A * sp.exp(-self.B * it)),
+            sp.Eq(self.v, self.e - self.R * i),
+            sp.Eq(self.soc, 1 - it / Q),
+            sp.Eq(self.p_elec, self.v * i),
+            sp.Eq(der(self.e_chem), self.e * i),
+            sp.Eq(der(self.e_loss), self.R * i**2),
+            sp.Eq(self.soc_out.u, self.soc),
+        ]
+
+    def events(self):
+        return [When("battery empty: soc<soc_min", self.soc - self.soc_min, -1,
+                     terminal="the battery is empty (SOC reached soc_min); lower the load, "
+                              "raise battery.soc0 or enlarge the fuel-cell share")]

@@ -1,0 +1,85 @@
+"""Driver model: tracks the drive schedule and produces the pedal signal AP
+(paper 2.5, eq. 8, Fig. 7-8; spec ``shared/spec/MODEL.md`` section 7).
+
+A PI speed controller on a force demand with road-load feed-forward,
+saturation and back-calculation anti-windup::
+
+    e     = v_ref - v
+    F_ff  = m_est dv_ref/dt + c_aero_est v_ref|v_ref| + f_roll_est tanh(v_ref/0.1)
+    u     = F_ff + kp e + xi
+    u_sat = min(max(u, -f_brake_max), f_drive_max)
+    dxi/dt = ki e + k_aw (u_sat - u)
+    AP    = u_sat/f_drive_max  (u_sat >= 0),   u_sat/f_brake_max  (braking)
+
+so AP = T_drive/T_available in [-1, 1] (eq. 8), negative = decelerator pedal.
+``dv_ref/dt`` is the slope of the schedule on the current segment (exact
+look-ahead of a piecewise-linear schedule). ``f_drive_max`` is a signal: the
+motor envelope at the wheel, ``T_max(w_m) * ratio / re``. When the schedule
+comes to a stop (v_ref falls below ``v_stop``) the integrator is reset, so a
+stopped car leaves AP = 0 (the HCU's Pause).
+
+Gains (choice): closed-loop time constant m_est/kp = 0.5 s, integral time
+kp/ki = 2 s, anti-windup rate 2 1/s. The driver's vehicle estimates default to
+the paper's vehicle (700 kg + 2 wheels of 0.5 kg*m^2 at 0.3 m, Cd A rho/2 =
+0.24 kg/m, Crr m g = 61.8 N); the PI corrects any mismatch.
+
+Connectors: speed (RealSignal in, m/s), f_drive_max (RealSignal in, N),
+ap_out (RealSignal out). Input: v_ref (the schedule). State: xi [N].
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..core import POSITIVE, Component, Input, Parameter, Port, RealSignal, Variable, When, der
+
+
+class Driver(Component):
+    """PI driver with feed-forward; see the module docstring."""
+
+    speed = Port(RealSignal, "measured vehicle speed [m/s]")
+    f_drive_max = Port(RealSignal, "available traction force at the wheels [N]")
+    ap_out = Port(RealSignal, "accelerator/decelerator pedal AP [-]")
+    v_ref = Input(unit="m/s", description="drive schedule speed")
+
+    kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0, None))
+    ki = Parameter(711.0, "N/m", "integral gain (kp/2 s; choice)", bounds=(0, None))
+    k_aw = Parameter(2.0, "1/s", "anti-windup back-calculation rate (choice)", bounds=(0, None))
+    m_est = Parameter(711.1, "kg", "driver's estimate of the equivalent mass (choice)",
+                      bounds=(0, None))
+    c_aero_est = Parameter(0.24, "kg/m", "driver's estimate of Cd*A*rho/2 (choice)",
+                           bounds=(0, None))
+    f_roll_est = Parameter(61.8, "N", "driver's estimate of rolling resistance (choice)",
+                           bounds=(0, None))
+    f_brake_max = Parameter(5500.0, "N", "braking force at AP = -1 (0.8 g at 700 kg; choice)",
+                            bounds=POSITIVE)
+    v_stop = Parameter(0.05, "m/s", "schedule speed below which the integrator resets",
+                       bounds=(0, None))
+    v_ff = Parameter(0.1, "m/s", "speed scale of the feed-forward rolling sign (choice)",
+                     bounds=POSITIVE)
+
+    xi = Variable(0.0, "N", "integral action")
+    error = Variable(0.0, "m/s", "speed error v_ref - v")
+    f_ff = Variable(0.0, "N", "feed-forward force")
+    f_demand = Variable(0.0, "N", "force demand before saturation")
+    f_sat = Variable(0.0, "N", "saturated force demand")
+    ap = Variable(0.0, "1", "pedal AP")
+
+    def equations(self):
+        vr = self.v_ref
+        return [
+            sp.Eq(self.error, vr - self.speed.u),
+            sp.Eq(self.f_ff, self.m_est * der(vr) + self.c_aero_est * vr * sp.Abs(vr)
+                  + self.f_roll_est * sp.tanh(vr / self.v_ff)),
+            sp.Eq(self.f_demand, self.f_ff + self.kp * self.error + self.xi),
+            sp.Eq(self.f_sat, sp.Max(-self.f_brake_max, sp.Min(self.f_drive_max.u,
+                                                             self.f_demand))),
+            sp.Eq(der(self.xi), self.ki * self.error + self.k_aw * (self.f_sat - self.f_demand)),
+            sp.Eq(self.ap, sp.Piecewise((self.f_sat / self.f_drive_max.u, self.f_sat >= 0),
+                                        (self.f_sat / self.f_brake_max, True))),
+            sp.Eq(self.ap_out.u, self.ap),
+        ]
+
+    def events(self):
+        return [When("driver: v_ref<v_stop (integrator reset)", self.v_ref - self.v_stop, -1,
+                     reinit={self.xi: 0})]

@@ -1,0 +1,81 @@
+"""PMSM with inverter and vector control, average-value (paper 2.3, Fig. 5, Fig. 12).
+
+Spec ``shared/spec/MODEL.md`` section 5. The torque follows the reference
+instantly (the vector-control current loop is far faster than the vehicle),
+limited by the envelope ``T_max(w) = min(T_peak, P_max/|w|)`` in both motor
+(tau > 0) and generator (tau < 0) mode. Losses (choice, documented)::
+
+    P_loss = k_cu tau^2 + k_fe |w| + k_fw w^2 + P_0 * enable
+    P_elec = tau w + P_loss          (drawn from the DC bus; < 0 when generating)
+
+so the efficiency is P_mech/P_elec motoring and P_elec/P_mech generating; with
+the defaults its peak is about 94 % (tests map it). ``|w|`` is smoothed as
+``sqrt(w^2 + w_eps^2)``. The rotor inertia is lumped into the wheels so that
+motor, gear and wheels stay one rigid chain without a higher-index constraint.
+
+Connectors: p, n (Pin, DC side), flange (Flange, shaft), tau_ref (RealSignal,
+N*m), enable (RealSignal, 0/1), t_max_out (RealSignal, envelope at the current
+speed), p_elec_out (RealSignal, W), w_out (RealSignal, rad/s).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..core import POSITIVE, Component, Flange, Parameter, Pin, Port, RealSignal, Variable, der
+
+
+class PMSM(Component):
+    """35 kW permanent-magnet synchronous machine with inverter (paper Table 1)."""
+
+    p = Port(Pin, "DC +")
+    n = Port(Pin, "DC -")
+    flange = Port(Flange, "shaft")
+    tau_ref = Port(RealSignal, "torque reference [N*m]")
+    enable = Port(RealSignal, "enable (1) / disable (0)")
+    t_max_out = Port(RealSignal, "torque envelope at the current speed [N*m]")
+    p_elec_out = Port(RealSignal, "electrical power drawn [W]")
+    w_out = Port(RealSignal, "shaft speed [rad/s]")
+
+    p_max = Parameter(35e3, "W", "rated power (paper Table 1)", bounds=POSITIVE)
+    t_peak = Parameter(400.0, "N*m", "peak torque (read off paper Fig. 12; choice)",
+                       bounds=POSITIVE)
+    k_cu = Parameter(0.03, "W/(N*m)^2", "copper loss coefficient (choice)", bounds=(0, None))
+    k_fe = Parameter(3.0, "W*s/rad", "iron loss coefficient (choice)", bounds=(0, None))
+    k_fw = Parameter(0.003, "W*s^2/rad^2", "friction and windage coefficient (choice)",
+                     bounds=(0, None))
+    p_0 = Parameter(300.0, "W", "constant inverter/control loss when enabled (choice)",
+                    bounds=(0, None))
+    w_eps = Parameter(1.0, "rad/s", "smoothing of |w| near standstill (choice)",
+                      bounds=POSITIVE)
+
+    w = Variable(0.0, "rad/s", "shaft speed")
+    tau = Variable(0.0, "N*m", "shaft torque delivered (> 0 motor, < 0 generator)")
+    t_max = Variable(400.0, "N*m", "torque envelope min(T_peak, P_max/|w|)")
+    p_mech = Variable(0.0, "W", "mechanical power tau*w")
+    p_loss = Variable(0.0, "W", "machine and inverter losses")
+    p_elec = Variable(0.0, "W", "electrical power from the bus")
+    v_dc = Variable(500.0, "V", "DC voltage")
+    i_dc = Variable(0.0, "A", "DC current drawn")
+    e_loss = Variable(0.0, "J", "loss energy")
+
+    def equations(self):
+        w_abs = sp.sqrt(self.w**2 + self.w_eps**2)
+        return [
+            sp.Eq(self.p.i + self.n.i, 0),
+            sp.Eq(self.i_dc, self.p.i),
+            sp.Eq(self.v_dc, self.p.v - self.n.v),
+            sp.Eq(self.w, self.flange.w),
+            sp.Eq(self.flange.tau, -self.tau),
+            sp.Eq(self.t_max, sp.Min(self.t_peak, self.p_max / w_abs)),
+            sp.Eq(self.tau, sp.Max(-self.t_max, sp.Min(self.t_max, self.tau_ref.u))),
+            sp.Eq(self.p_mech, self.tau * self.w),
+            sp.Eq(self.p_loss, self.k_cu * self.tau**2 + self.k_fe * w_abs
+                  + self.k_fw * self.w**2 + self.p_0 * self.enable.u),
+            sp.Eq(self.p_elec, self.p_mech + self.p_loss),
+            sp.Eq(self.p_elec, self.v_dc * self.i_dc),
+            sp.Eq(der(self.e_loss), self.p_loss),
+            sp.Eq(self.t_max_out.u, self.t_max),
+            sp.Eq(self.p_elec_out.u, self.p_elec),
+            sp.Eq(self.w_out.u, self.w),
+        ]

@@ -1,0 +1,143 @@
+"""Wheels and longitudinal vehicle dynamics (paper 2.4, eqs. 4-7, Table 2).
+
+Spec ``shared/spec/MODEL.md`` section 6::
+
+    m dVx/dt     = Fx_f + Fx_r + Fd - m g sin(beta) - F_rr          (eq. 4 + rolling)
+    Fd           = -1/2 Cd rho A Vx |Vx|                              (eq. 5)
+    Iw dOmega/dt = tau_drive - re Fx - tau_brake                      (eq. 6, per wheel)
+    Omega        = (1 - k) Vx / re,  k = -Vsx/Vx                      (eq. 7)
+    F_rr         = Crr m g cos(beta) tanh(Vx/v_rr)
+
+How the DAE stays index 1: the wheel is *not* tied rigidly to the body. Eq. 7
+defines the slip; the tyre force follows from it (Pacejka magic formula,
+pure longitudinal slip, SimDriveline "Tire" defaults B=10, C=1.9, D=1,
+E=0.97), so Omega and Vx are two independent states coupled by a force. The
+slip is regularised at standstill: ``kappa = (re Omega - Vx)/sqrt(Vx^2 + v_eps^2)``
+(SAE driving slip, ``kappa = -k`` of the paper). A rigid wheel plus a body
+mass would be a higher-index DAE, which the core detects and reports.
+
+Two wheels (front and rear tyre of paper Fig. 6), each carrying half the
+static load ``m g cos(beta)/2`` (no load transfer: the surviving Table 2 does
+not give the CG geometry completely; choice).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..core import (
+    POSITIVE,
+    Component,
+    Flange,
+    Input,
+    Parameter,
+    Port,
+    RealSignal,
+    TFlange,
+    Variable,
+    der,
+)
+
+
+class Wheel(Component):
+    """Wheel-tyre assembly with slip (one axle of the paper's Fig. 6).
+
+    Connectors: flange (axle torque), body (TFlange to the vehicle body),
+    fz (RealSignal, normal load [N]), brake (RealSignal, friction brake torque
+    command [N*m] >= 0). States: w [rad/s], e_slip [J], e_brake [J].
+    """
+
+    flange = Port(Flange, "axle")
+    body = Port(TFlange, "contact with the vehicle body")
+    fz = Port(RealSignal, "normal load [N]")
+    brake = Port(RealSignal, "friction brake torque command [N*m]")
+
+    Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
+                   bounds=POSITIVE)
+    re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=POSITIVE)
+    B = Parameter(10.0, "1", "magic formula stiffness factor (SimDriveline default)")
+    C = Parameter(1.9, "1", "magic formula shape factor (SimDriveline default)")
+    D = Parameter(1.0, "1", "magic formula peak factor, i.e. peak friction (default)")
+    E = Parameter(0.97, "1", "magic formula curvature factor (SimDriveline default)")
+    v_eps = Parameter(0.5, "m/s", "slip regularisation speed at standstill (choice)",
+                      bounds=POSITIVE)
+    w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
+                        bounds=POSITIVE)
+
+    w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
+    v = Variable(0.0, "m/s", "vehicle speed at the hub")
+    slip = Variable(0.0, "1", "longitudinal slip kappa = (re*Omega - Vx)/|Vx|")
+    fx = Variable(0.0, "N", "tyre longitudinal force on the body")
+    tau_brake = Variable(0.0, "N*m", "friction brake torque applied")
+    e_slip = Variable(0.0, "J", "tyre slip loss energy")
+    e_brake = Variable(0.0, "J", "friction brake energy")
+
+    def equations(self):
+        bk = self.B * self.slip
+        return [
+            sp.Eq(self.w, self.flange.w),
+            sp.Eq(self.v, self.body.v),
+            sp.Eq(self.slip, (self.re * self.w - self.v) / sp.sqrt(self.v**2 + self.v_eps**2)),
+            sp.Eq(self.fx, self.fz.u * self.D * sp.sin(self.C * sp.atan(
+                bk - self.E * (bk - sp.atan(bk))))),
+            sp.Eq(self.tau_brake, self.brake.u * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
+            sp.Eq(self.body.f, -self.fx),
+            sp.Eq(der(self.e_slip), self.fx * (self.re * self.w - self.v)),
+            sp.Eq(der(self.e_brake), self.tau_brake * self.w),
+        ]
+
+
+class VehicleBody(Component):
+    """Longitudinal vehicle dynamics, two-axle car (paper eqs. 4-5, Table 2).
+
+    Connectors: body (TFlange, sum of the tyre forces), speed_out (RealSignal,
+    m/s), fz_out (RealSignal, normal load per wheel [N]). Input: grade (rise
+    over run, from the drive cycle). States: v [m/s], distance [m], e_aero,
+    e_roll, e_grade [J].
+    """
+
+    body = Port(TFlange, "tyre contact forces")
+    speed_out = Port(RealSignal, "vehicle speed [m/s]")
+    fz_out = Port(RealSignal, "normal load per wheel [N]")
+    grade = Input(unit="1", description="road grade (rise over run)")
+
+    mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2)", bounds=POSITIVE)
+    g = Parameter(9.81, "m/s^2", "gravitational acceleration (paper Table 2)", bounds=POSITIVE)
+    area = Parameter(2.0, "m^2", "frontal area (paper Table 2)", bounds=(0, None))
+    rho = Parameter(1.2, "kg/m^3", "air density (paper Table 2)", bounds=(0, None))
+    cd = Parameter(0.2, "1", "aerodynamic drag coefficient (paper Table 2)", bounds=(0, None))
+    crr = Parameter(0.009, "1", "rolling resistance coefficient (spec sec. 6 choice)",
+                    bounds=(0, None))
+    v_rr = Parameter(0.1, "m/s", "speed scale of the rolling-resistance tanh sign (choice)",
+                     bounds=POSITIVE)
+    n_wheels = Parameter(2.0, "1", "wheels sharing the load (paper Fig. 6: two tyres)",
+                         bounds=POSITIVE)
+    v0 = Parameter(0.0, "m/s", "initial speed")
+
+    v = Variable("v0", "m/s", "longitudinal velocity Vx")
+    distance = Variable(0.0, "m", "distance travelled")
+    f_aero = Variable(0.0, "N", "aerodynamic drag magnitude 1/2 Cd rho A Vx|Vx|")
+    f_roll = Variable(0.0, "N", "rolling resistance")
+    f_grade = Variable(0.0, "N", "grade force m g sin(beta)")
+    beta = Variable(0.0, "rad", "road incline angle")
+    e_aero = Variable(0.0, "J", "aerodynamic drag energy")
+    e_roll = Variable(0.0, "J", "rolling resistance energy")
+    e_grade = Variable(0.0, "J", "potential energy gained on grades")
+
+    def equations(self):
+        m, v = self.mass, self.v
+        return [
+            sp.Eq(self.v, self.body.v),
+            sp.Eq(self.beta, sp.atan(self.grade)),
+            sp.Eq(self.f_aero, sp.Rational(1, 2) * self.cd * self.rho * self.area * v * sp.Abs(v)),
+            sp.Eq(self.f_roll, self.crr * m * self.g * sp.cos(self.beta) * sp.tanh(v / self.v_rr)),
+            sp.Eq(self.f_grade, m * self.g * sp.sin(self.beta)),
+            sp.Eq(m * der(v), self.body.f - self.f_aero - self.f_roll - self.f_grade),
+            sp.Eq(der(self.distance), v),
+            sp.Eq(der(self.e_aero), self.f_aero * v),
+            sp.Eq(der(self.e_roll), self.f_roll * v),
+            sp.Eq(der(self.e_grade), self.f_grade * v),
+            sp.Eq(self.speed_out.u, v),
+            sp.Eq(self.fz_out.u, m * self.g * sp.cos(self.beta) / self.n_wheels),
+        ]

@@ -1,0 +1,146 @@
+"""The public simulation API: a vehicle on a drive cycle.
+
+>>> import fchv_dae as fd
+>>> veh = fd.vehicles.paper_fchv()
+>>> ds = fd.simulate(veh, fd.cycles.get("ECE15"))
+>>> round(ds.attrs["distance_km"], 2)
+1.02
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+from . import __version__
+from .core import SolverOptions, compile_model
+from .errors import ParameterError
+from .metrics import compute_metrics
+from .vehicles import resolve_path
+
+#: Solver settings for vehicles: 1e-6 relative keeps the energy balance closed
+#: to ~1e-4 on NEDC (the core's default 1e-10 is for analytic test circuits).
+VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8)
+
+#: Friendly names: dataset variable -> (model variable, long name)
+FRIENDLY = {
+    "speed": ("body.v", "vehicle speed"),
+    "speed_ref": ("driver.v_ref", "drive schedule speed"),
+    "ap": ("driver.ap", "accelerator/decelerator pedal AP"),
+    "mode": ("hcu.mode", "HCU operating mode"),
+    "soc": ("battery.soc", "battery state of charge"),
+    "p_request": ("hcu.p_request", "request power T_ref * w_motor"),
+    "p_fc": ("stack.p_elec", "fuel-cell stack electrical power"),
+    "p_batt": ("battery.p_elec", "battery terminal power (> 0 discharging)"),
+    "p_motor": ("motor.p_elec", "motor electrical power from the bus"),
+    "i_fc": ("stack.i", "stack current"),
+    "v_fc": ("stack.v", "stack voltage"),
+    "v_batt": ("battery.v", "battery terminal voltage"),
+    "h2_mass": ("stack.h2_mass", "hydrogen consumed"),
+    "distance": ("body.distance", "distance travelled"),
+}
+
+
+def _model(vehicle):
+    m = getattr(vehicle, "_compiled_cache", None)
+    if m is None:
+        m = compile_model(vehicle, VEHICLE_OPTIONS)
+        object.__setattr__(vehicle, "_compiled_cache", m)
+    return m
+
+
+def check_params(model, params: dict | None) -> dict[str, float]:
+    """Resolve paths and check values; raises ParameterError naming the field."""
+    out = {}
+    for k, v in (params or {}).items():
+        path = resolve_path(k)
+        if path not in model.flat.parameters:
+            import difflib
+
+            close = difflib.get_close_matches(path, model.flat.parameters, n=3)
+            raise ParameterError(f"unknown parameter {k!r}"
+                                 + (f"; did you mean {', '.join(close)}?" if close else "")
+                                 + " (list them with `fchv params`)")
+        try:
+            fv = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
+        if not np.isfinite(fv):
+            raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
+        out[path] = fv
+    merged = dict(model.flat.parameters)
+    merged.update(out)
+    if merged.get("stack.n_cells", 1) <= 0 or merged.get("stack.n_cells", 1) != round(
+            merged.get("stack.n_cells", 1)):
+        raise ParameterError(f"stack.n_cells = {merged['stack.n_cells']} must be a positive "
+                             "integer")
+    for key in ("battery.soc0", "hcu.soc_low", "hcu.soc_high", "hcu.soc_target"):
+        if key in merged and not 0.0 <= merged[key] <= 1.0:
+            raise ParameterError(f"{key} = {merged[key]} must be a fraction in [0, 1] "
+                                 "(70 % is 0.7)")
+    if merged.get("hcu.soc_low", 0) >= merged.get("hcu.soc_high", 1):
+        raise ParameterError(f"hcu.soc_low = {merged['hcu.soc_low']} must be below "
+                             f"hcu.soc_high = {merged['hcu.soc_high']}")
+    if not 0.0 < merged.get("hcu.ap_threshold", 0.3) < 1.0:
+        raise ParameterError(f"hcu.ap_threshold = {merged['hcu.ap_threshold']} must lie in "
+                             "(0, 1)")
+    for key in ("hcu.v_threshold", "hcu.p_threshold"):
+        if merged.get(key, 0.0) < 0:
+            raise ParameterError(f"{key} = {merged[key]} must be >= 0")
+    if merged.get("hcu.p_threshold", 0) > merged.get("stack.n_cells", 117) * merged.get(
+            "stack.v_max_cell", 1) * merged.get("stack.i_max", 1):
+        raise ParameterError("hcu.p_threshold is above the stack's maximum power; the paper "
+                             "sets P_th <= FC nominal power")
+    model.parameter_vector(out)  # bounds of every parameter
+    return out
+
+
+def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.0,
+             options: SolverOptions | None = None) -> xr.Dataset:
+    """Simulate ``vehicle`` over drive ``cycle``; returns an xarray.Dataset.
+
+    Parameters
+    ----------
+    vehicle : FCHV
+        For example ``fchv_dae.vehicles.paper_fchv()`` (compiled once, cached).
+    cycle : DriveCycle or str
+        A cycle object or a name for :func:`fchv_dae.cycles.get`.
+    params : dict, optional
+        Parameter values by dotted path, e.g. ``{"stack.n_cells": 110}``.
+    output_step : float
+        Output sampling [s].
+    """
+    from . import cycles as _cycles
+
+    if isinstance(cycle, str):
+        cycle = _cycles.get(cycle)
+    if not (np.isfinite(output_step) and output_step > 0):
+        raise ParameterError(f"output_step = {output_step} must be a positive number of "
+                             "seconds")
+    model = _model(vehicle) if options is None else compile_model(vehicle, options)
+    p = check_params(model, params)
+    t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
+    t = np.arange(t0, t1 + 1e-9, output_step)
+    if t[-1] < t1:
+        t = np.append(t, t1)
+    ds = model.simulate(t, params=p, inputs={"driver.v_ref": (cycle.time, cycle.speed),
+                                             "body.grade": (cycle.time, cycle.grade)})
+    pv = dict(zip(model.p_names, model.parameter_vector(p), strict=True))
+    for name, (src, long) in FRIENDLY.items():
+        ds[name] = ds[src].copy()
+        ds[name].attrs["long_name"] = long
+    ds["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
+        ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
+    ds["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
+    metrics = compute_metrics(ds, pv)
+    ds.attrs.update(metrics)
+    ds.attrs.update({
+        "cycle": cycle.name,
+        "cycle_source": cycle.source,
+        "vehicle": getattr(vehicle, "_name", "vehicle"),
+        "fchv_dae_version": __version__,
+        "user_parameters": json.dumps(p, sort_keys=True),
+    })
+    return ds

@@ -1,0 +1,136 @@
+"""Assembled powertrains. ``paper_fchv()`` is the vehicle of Xuan, Kim & Kim (2011).
+
+Every parameter is reachable by a dotted path (``stack.n_cells``,
+``battery.soc0``, ``body.mass``, ``hcu.ap_threshold``, ...); ``vehicle.mass``
+is accepted as a synonym of ``body.mass``. :func:`parameter_table` lists them
+with units, defaults and descriptions.
+
+>>> import fchv_dae as fd
+>>> veh = fd.vehicles.paper_fchv()
+>>> rows = {r["path"]: r for r in veh.parameter_table()}
+>>> rows["stack.n_cells"]["default"], rows["hcu.ap_threshold"]["unit"]
+(117.0, '1')
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from .components.battery import Battery
+from .components.dcdc import BidirectionalConverter, UnidirectionalConverter
+from .components.driveline import Differential, VariableRatioGear
+from .components.driver import Driver
+from .components.electrical import Ground
+from .components.fuel_cell import FuelCellStack
+from .components.motor import PMSM
+from .components.vehicle import VehicleBody, Wheel
+from .core import System
+from .errors import ParameterError
+from .hcu import HybridControlUnit
+
+#: synonyms accepted in parameter paths
+PATH_SYNONYMS = {"vehicle.": "body."}
+
+
+class FCHV(System):
+    """Fuel-cell hybrid vehicle: stack + one-way DC/DC, battery + two-way DC/DC on a
+    500 V bus, PMSM, variable-ratio gear, differential, two wheels, body, driver, HCU.
+
+    The glue equation below gives the driver the traction available at the
+    wheels, ``T_max(w_m) * ratio / re`` (the denominator of AP, paper eq. 8).
+    """
+
+    def equations(self):
+        return [sp.Eq(self.driver.f_drive_max.u,
+                      self.motor.t_max * self.gear.ratio / self.wheel_f.re)]
+
+    def parameter_table(self) -> list[dict]:
+        """Every parameter: path, default, unit, description, bounds."""
+        rows = []
+        for comp in self.walk():
+            for name, d in comp.declarations().items():
+                if getattr(d, "kind", "") == "parameter":
+                    rows.append({"path": f"{comp.path}.{name}" if comp.path else name,
+                                 "default": float(comp.value(name)), "unit": d.unit,
+                                 "description": d.description, "bounds": d.bounds})
+        return rows
+
+
+def resolve_path(path: str) -> str:
+    """Map a user path to the model's (``vehicle.mass`` -> ``body.mass``)."""
+    for a, b in PATH_SYNONYMS.items():
+        if path.startswith(a):
+            return b + path[len(a):]
+    return path
+
+
+def paper_fchv(n_cells: int = 117) -> FCHV:
+    """The paper's FCHV (Table 1, Table 2, Fig. 9) with the spec's defaults."""
+    v = FCHV(
+        "paper_fchv",
+        stack=FuelCellStack.paper(n_cells=n_cells),
+        fc_conv=UnidirectionalConverter(),
+        battery=Battery(),
+        batt_conv=BidirectionalConverter(),
+        motor=PMSM(),
+        gear=VariableRatioGear(),
+        diff=Differential(),
+        wheel_f=Wheel(),
+        wheel_r=Wheel(),
+        body=VehicleBody(),
+        driver=Driver(),
+        hcu=HybridControlUnit(),
+        gnd_fc=Ground(),
+        gnd_batt=Ground(),
+        gnd_bus=Ground(),
+    )
+    c = v.connect
+    # electrical: two low-side circuits and the 500 V bus
+    c(v.stack.p, v.fc_conv.lp)
+    c(v.stack.n, v.fc_conv.ln, v.gnd_fc.p)
+    c(v.battery.p, v.batt_conv.lp)
+    c(v.battery.n, v.batt_conv.ln, v.gnd_batt.p)
+    c(v.fc_conv.hp, v.batt_conv.hp, v.motor.p)
+    c(v.fc_conv.hn, v.batt_conv.hn, v.motor.n, v.gnd_bus.p)
+    # mechanical
+    c(v.motor.flange, v.gear.flange_a)
+    c(v.gear.flange_b, v.diff.flange_c)
+    c(v.diff.flange_1, v.wheel_f.flange)
+    c(v.diff.flange_2, v.wheel_r.flange)
+    c(v.wheel_f.body, v.wheel_r.body, v.body.body)
+    # signals
+    c(v.body.speed_out, v.gear.speed, v.hcu.speed, v.driver.speed)
+    c(v.body.fz_out, v.wheel_f.fz, v.wheel_r.fz)
+    c(v.battery.soc_out, v.hcu.soc)
+    c(v.motor.t_max_out, v.hcu.t_max)
+    c(v.motor.p_elec_out, v.hcu.p_motor)
+    c(v.motor.w_out, v.hcu.w_motor)
+    c(v.gear.ratio_out, v.hcu.ratio)
+    c(v.stack.p_nominal_out, v.hcu.p_fc_nominal)
+    c(v.stack.p_max_out, v.hcu.p_fc_max)
+    c(v.driver.ap_out, v.hcu.ap)
+    c(v.hcu.tau_ref_out, v.motor.tau_ref)
+    c(v.hcu.brake_out, v.wheel_f.brake, v.wheel_r.brake)
+    c(v.hcu.p_fc_ref_out, v.fc_conv.p_ref)
+    c(v.hcu.motor_enable_out, v.motor.enable)
+    return v
+
+
+_REGISTRY = {"paper_fchv": paper_fchv}
+
+
+def get(name: str) -> FCHV:
+    """A new vehicle by name (``"paper_fchv"``)."""
+    try:
+        return _REGISTRY[name.lower()]()
+    except KeyError:
+        raise ParameterError(f"unknown vehicle {name!r}; known: {sorted(_REGISTRY)}") from None
+
+
+def names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def parameter_table(vehicle: FCHV | None = None) -> list[dict]:
+    """Parameter table of ``vehicle`` (default: the paper's FCHV)."""
+    return (vehicle or paper_fchv()).parameter_table()
