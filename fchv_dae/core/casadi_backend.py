@@ -355,8 +355,15 @@ class CompiledModel:
 
         record(t0, x, zz, d, u, du)
         try:
+            du_prev = du
             for a, b in zip(grid[:-1], grid[1:], strict=True):
                 u_a, du = input_on(a, b)
+                if nu and not np.array_equal(du, du_prev):
+                    # time event: an input's slope jumps at a table breakpoint, so
+                    # algebraic variables (and guards) may jump: re-initialise, fire
+                    # guards crossed by the jump, then settle the cascade
+                    x, zz, d = self._time_event(a, x, zz, p, d, u_a, du_prev, du, log)
+                du_prev = du
                 tc = a
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     h = min(b - tc, o.max_segment)
@@ -466,6 +473,18 @@ class CompiledModel:
         if not np.array_equal(d_new, d) or not np.array_equal(x_new, x):
             zz = self._solve_alg(zz, x_new, p, d_new, u, du, te)
         return x_new, zz, d_new
+
+    def _time_event(self, te, x, zz, p, d, u, du_old, du_new, log):
+        g_old = self._guards(x, zz, p, d, u, du_old, te)
+        zz = self._solve_alg(zz, x, p, d, u, du_new, te)
+        if not self.event_names:
+            return x, zz, d
+        g_new = self._guards(x, zz, p, d, u, du_new, te)
+        en = np.array(self.cond_fun(d, p)).ravel() > 0.5
+        fired = list(self._crossed(g_old, g_new, en))
+        if fired:
+            x, zz, d = self._fire(fired, te, x, zz, p, d, u, du_new, log)
+        return self._cascade(te, x, zz, p, d, u, du_new, log)
 
     def _cascade(self, te, x, zz, p, d, u, du, log, initial=False):
         if initial and self.assign_fun is not None:
