@@ -6,7 +6,7 @@ hybrid DAE that CasADi/IDAS integrates with located mode events.
 
 __version__ = "0.1.0"
 
-from . import cycles, vehicles  # noqa: E402
+from . import cycles, errors, vehicles  # noqa: E402
 from .inspect import inspect_model as inspect  # noqa: E402
 from .simulation import simulate  # noqa: E402
 

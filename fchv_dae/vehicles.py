@@ -37,12 +37,13 @@ class FCHV(System):
     500 V bus, PMSM, variable-ratio gear, differential, two wheels, body, driver, HCU.
 
     The glue equation below gives the driver the traction available at the
-    wheels, ``T_max(w_m) * ratio / re`` (the denominator of AP, paper eq. 8).
+    wheels, ``T_avail(w_m) * ratio / re`` (HCU envelope, power and traction limits;
+    the denominator of AP, paper eq. 8).
     """
 
     def equations(self):
         return [sp.Eq(self.driver.f_drive_max.u,
-                      self.motor.t_max * self.gear.ratio / self.wheel_f.re)]
+                      self.hcu.t_avail * self.gear.ratio / self.wheel_f.re)]
 
     def parameter_table(self) -> list[dict]:
         """Every parameter: path, default, unit, description, bounds."""

@@ -24,7 +24,7 @@ import sympy as sp
 
 from ..errors import ModelError, ParameterError
 from .connectors import Connector, Port
-from .symbols import Declaration, Discrete, Input, Parameter, Variable
+from .symbols import Declaration, Input, Parameter, Variable
 
 
 class Component:

@@ -24,8 +24,13 @@ in this priority:
 6 Pause (v = 0 and AP = 0) > 4 RE_Brake (AP < 0) > 5 Power_FC (SOC < SOC_low)
 > 2 Accel_FCBat (AP > AP_th and P_req > P_th) > 3 Cruise (v > V_th) > 1 Start.
 
-Outputs (Fig. 12): motor torque reference ``AP * T_max(w)`` in the driving
-modes; in RE_Brake the braking torque asked at the wheels
+Outputs (Fig. 12): motor torque reference ``AP * T_avail(w)`` in the driving
+modes, where ``T_avail = min(T_max(w), k_margin (P_batt_max + eta P_fc_nom)/|w|)``
+and a traction-control limit ``f_traction_max * re / ratio`` (without it
+full pedal at low speed spins the wheels past the tyre's peak friction)
+keep the demand within what tyres and sources can deliver (the battery
+has no solution beyond its matched-load power, so the limit is a physical
+necessity, not a tuning knob); in RE_Brake the braking torque asked at the wheels
 ``|AP| * brake_torque_max`` goes to the motor as regenerative torque up to its
 envelope at that speed (``min(T_b/ratio, T_max)``, only while SOC < SOC_up),
 the rest to the friction brakes. FC power asked of the stack: 0 (Start,
@@ -40,7 +45,17 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Assign, Component, Discrete, Parameter, Port, RealSignal, Variable, hysteresis
+from ..core import (
+    POSITIVE,
+    Assign,
+    Component,
+    Discrete,
+    Parameter,
+    Port,
+    RealSignal,
+    Variable,
+    hysteresis,
+)
 
 MODES = {1: "Start", 2: "Accel_FCBat", 3: "Cruise", 4: "RE_Brake", 5: "Power_FC", 6: "Pause"}
 MODE_LABELS = {v: k for k, v in MODES.items()}
@@ -84,6 +99,19 @@ class HybridControlUnit(Component):
     v_band = Parameter(0.2, "m/s", "hysteresis of v vs V_th (choice)", bounds=(0.0, None))
     soc_band = Parameter(0.02, "1", "hysteresis of the SOC limits (choice)", bounds=(0.0, None))
     v_stop = Parameter(0.1, "m/s", "speed taken as standstill (choice)", bounds=(0.0, None))
+    p_batt_max = Parameter(15e3, "W", "battery discharge power limit (choice: below the "
+                           "matched-load power E^2/(4R) ~ 19 kW of the paper's pack)",
+                           bounds=(0.0, None))
+    eta_fc_path = Parameter(0.95, "1", "FC converter efficiency assumed by the HCU",
+                            bounds=(0.0, 1.0))
+    f_traction_max = Parameter(5500.0, "N", "traction-control force limit at the tyres "
+                               "(0.8 of the tyre peak mu*m*g for 700 kg; choice)",
+                               bounds=POSITIVE)
+    wheel_radius = Parameter(0.3, "m", "wheel radius used by the traction limit (Table 2)",
+                             bounds=POSITIVE)
+    k_motor_margin = Parameter(0.85, "1", "share of the available electrical power given "
+                               "to the shaft (margin for motor losses; choice)",
+                               bounds=(0.0, 1.0))
 
     mode = Discrete(6, "1", "HCU operating mode", labels=MODES)
     s_drive = Discrete(0, "1", "AP > 0 (accelerator pressed)")
@@ -96,6 +124,7 @@ class HybridControlUnit(Component):
     s_stop = Discrete(0, "1", "v = 0")
 
     tau_ref = Variable(0.0, "N*m", "motor torque reference")
+    t_avail = Variable(400.0, "N*m", "drive torque available: envelope and power limit")
     brake_torque = Variable(0.0, "N*m", "friction brake torque, all wheels")
     brake_demand = Variable(0.0, "N*m", "braking torque asked at the wheels")
     p_request = Variable(0.0, "W", "request power T_ref * w_motor")
@@ -109,15 +138,21 @@ class HybridControlUnit(Component):
         return sp.Eq(self.mode, k)
 
     def equations(self):
-        ap, m = self.ap.u, self.mode
+        ap = self.ap.u
         regen_ok = 1 - self.s_soc_high
-        drive_tau = ap * self.t_max.u
+        w_abs = sp.sqrt(self.w_motor.u**2 + 1)
+        p_avail = self.k_motor_margin * (self.p_batt_max
+                                         + self.eta_fc_path * self.p_fc_nominal.u)
+        drive_tau = ap * self.t_avail
         brake_dem = sp.Max(-ap, 0) * self.brake_torque_max
         regen = regen_ok * sp.Min(brake_dem / self.ratio.u, self.t_max.u)
         rc = sp.Max(0, sp.Min(self.p_recharge_max,
                               self.k_recharge * (self.soc_target - self.soc.u)))
         follow = sp.Min(self.p_fc_max.u, sp.Max(0, self.p_motor.u + self.p_recharge))
         return [
+            sp.Eq(self.t_avail, sp.Min(self.t_max.u, p_avail / w_abs,
+                                       self.f_traction_max * self.wheel_radius
+                                       / self.ratio.u)),
             sp.Eq(self.brake_demand, brake_dem),
             sp.Eq(self.tau_ref, sp.Piecewise((0, self._is(6)), (-regen, self._is(4)),
                                              (drive_tau, True))),

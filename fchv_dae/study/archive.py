@@ -657,7 +657,14 @@ def summary_text(ds: xr.Dataset) -> str:
         + (f", best design run {best_run}: {_fmt(best_val)}" if best_run is not None else "")
     )
     if math.isfinite(conf) and math.isfinite(base) and base != 0:
-        lines.append(f"  confirmed optimum vs baseline: {(conf - base) / abs(base) * 100:+.2f} %")
+        note = ""
+        if "constraint_baseline" in ds:
+            violated = int(np.sum(ds["constraint_baseline"].values < 0))
+            if violated:
+                note = f" (the baseline violates {violated} constraint(s))"
+        lines.append(
+            f"  confirmed optimum vs baseline: {(conf - base) / abs(base) * 100:+.2f} %{note}"
+        )
     if "constraint" in ds.dims:
         lines.append("Constraints (margin >= 0 holds):")
         for j, expr in enumerate(ds["constraint_expr"].values):
@@ -727,18 +734,25 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
         )
     model = _surface(ds)
     names = list(model.names)
-    responses = [str(r) for r in ds["response"].values]
     cycles = [str(c) for c in ds["cycle"].values]
     metrics = [str(m) for m in ds["metric"].values]
-    n_panels = len(responses) + (len(names) if "optimum_coded" in ds else 0)
+    status = ds["status"].values
+    shown, constant = [], []
+    for k, resp in enumerate(str(r) for r in ds["response"].values):
+        i = cycles.index(str(ds["response_cycle"].values[k]))
+        j = metrics.index(str(ds["response_metric"].values[k]))
+        sim = ds["metrics"].values[status[:, i] == "ok", i, j]
+        sim = sim[np.isfinite(sim)]
+        is_constant = sim.size and np.ptp(sim) <= 1e-12 * max(float(np.abs(sim).max()), 1e-300)
+        (constant if is_constant else shown).append((k, resp))
+    n_panels = len(shown) + (len(names) if "optimum_coded" in ds else 0)
     ncols = min(4, max(1, n_panels))
     nrows = math.ceil(n_panels / ncols)
     fig = Figure(figsize=(4.0 * ncols, 3.4 * nrows), layout="constrained")
     FigureCanvasAgg(fig)
     X = model.matrix(ds["design_coded"].values)
-    status = ds["status"].values
     panel = 0
-    for k, resp in enumerate(responses):
+    for k, resp in shown:
         panel += 1
         ax = fig.add_subplot(nrows, ncols, panel)
         metric = str(ds["response_metric"].values[k])
@@ -801,7 +815,10 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
             ax.set_xlabel(name)
             ax.set_ylabel(f"{ds.attrs.get('objective_expr', 'objective')}")
             ax.set_title("objective slice through the optimum", fontsize=9)
-    fig.suptitle(f"study {ds.attrs.get('study_name', '')}")
+    title = f"study {ds.attrs.get('study_name', '')}"
+    if constant:
+        title += "  (constant, not shown: " + ", ".join(r for _, r in constant) + ")"
+    fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

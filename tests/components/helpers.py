@@ -10,17 +10,17 @@ from __future__ import annotations
 import sympy as sp
 
 from fchv_dae.components.electrical import OnePort
-from fchv_dae.core import Component, Flange, Input, Parameter, Port, RealSignal
+from fchv_dae.core import Component, Flange, Input, Parameter, Port, RealSignal, Variable, der
 
 
 class SignalSource(Component):
-    """Constant signal: ``y.u = value``."""
+    """Constant signal: ``y.u = level``."""
 
     y = Port(RealSignal, "output signal")
-    value = Parameter(0.0, "1", "signal value")
+    level = Parameter(0.0, "1", "signal value (not `value`: that is Component.value())")
 
     def equations(self):
-        return [sp.Eq(self.y.u, self.value)]
+        return [sp.Eq(self.y.u, self.level)]
 
 
 class SpeedSource(Component):
@@ -53,3 +53,16 @@ class TableCurrent(OnePort):
 
     def equations(self):
         return super().equations() + [sp.Eq(self.i, self.i_set)]
+
+
+class Clock(Component):
+    """A single state ``der(elapsed) = 1``.
+
+    The backend refuses a model without a differential state; purely algebraic
+    benches (a gear between ideal sources) carry this clock to be integrable.
+    """
+
+    elapsed = Variable(0.0, "s", "time since the start")
+
+    def equations(self):
+        return [sp.Eq(der(self.elapsed), 1)]
