@@ -1,0 +1,68 @@
+"""PMSM: torque envelope, motor/generator power signs, efficiency map."""
+
+import numpy as np
+import pytest
+
+from fchv_dae.components.electrical import ConstantVoltage, Ground
+from fchv_dae.components.motor import PMSM
+from fchv_dae.core import System, compile_model
+
+from .helpers import SignalSource, SpeedSource
+
+T_SHORT = np.array([0.0, 0.01])  # the machine is algebraic apart from e_loss
+
+
+@pytest.fixture(scope="module")
+def bench():
+    s = System("m", motor=PMSM(), bus=ConstantVoltage(V=500.0), gnd=Ground(),
+               shaft=SpeedSource(w0=100.0), tref=SignalSource(level=0.0),
+               en=SignalSource(level=1.0))
+    s.connect(s.bus.p, s.motor.p)
+    s.connect(s.bus.n, s.motor.n, s.gnd.p)
+    s.connect(s.shaft.flange, s.motor.flange)
+    s.connect(s.tref.y, s.motor.tau_ref)
+    s.connect(s.en.y, s.motor.enable)
+    return compile_model(s)
+
+
+def run(bench, w, tau_ref):
+    ds = bench.simulate(T_SHORT, params={"shaft.w0": float(w), "tref.level": float(tau_ref)})
+    return {k.split(".", 1)[1]: float(ds[k].values[-1])
+            for k in ("motor.tau", "motor.p_elec", "motor.p_mech", "motor.i_dc",
+                      "motor.t_max")}
+
+
+@pytest.mark.parametrize("w", [20.0, 50.0, 87.5, 120.0, 175.0, 300.0])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_torque_envelope(bench, w, sign):
+    r = run(bench, w, sign * 1000.0)  # reference far above the 400 N*m peak
+    expected = sign * min(400.0, 35e3 / abs(w))
+    # |w| is smoothed as sqrt(w^2 + w_eps^2), w_eps = 1 rad/s: relative deviation
+    # of P_max/|w| is <= 1/(2 w^2) = 6.5e-5 at the 87.5 rad/s corner -> 1e-4
+    assert r["tau"] == pytest.approx(expected, rel=1e-4)
+
+
+@pytest.mark.parametrize("w", [50.0, 150.0])
+def test_power_sign_motor_and_generator(bench, w):
+    mot = run(bench, w, 150.0)
+    gen = run(bench, w, -150.0)
+    assert mot["tau"] > 0 and mot["p_mech"] > 0 and mot["p_elec"] > 0 and mot["i_dc"] > 0
+    assert gen["tau"] < 0 and gen["p_mech"] < 0 and gen["p_elec"] < 0 and gen["i_dc"] < 0
+    # losses: less electrical power back than mechanical power in (generating),
+    # more electrical power drawn than mechanical power out (motoring)
+    assert abs(gen["p_elec"]) < abs(gen["p_mech"])
+    assert mot["p_elec"] > mot["p_mech"]
+    # DC side: p_elec = v_dc * i_dc at 500 V (algebraic, exact)
+    assert mot["p_elec"] == pytest.approx(500.0 * mot["i_dc"], rel=1e-10)
+
+
+def test_peak_efficiency_over_grid(bench):
+    best = 0.0
+    for w in np.linspace(20.0, 175.0, 12):
+        for tau in np.linspace(10.0, 400.0, 14):
+            if tau > 35e3 / w:  # outside the envelope
+                continue
+            r = run(bench, w, tau)
+            best = max(best, r["p_mech"] / r["p_elec"])
+    # spec: peak efficiency between 90 % and 95 % (measured ~94.3 %)
+    assert 0.90 <= best <= 0.95

@@ -1,0 +1,62 @@
+"""VehicleBody + two Wheels: coast-down against the analytic solution."""
+
+import numpy as np
+import pytest
+
+from fchv_dae.components.vehicle import VehicleBody, Wheel
+from fchv_dae.core import System, compile_model
+
+from .helpers import SignalSource, TorqueSource
+
+V0 = 100 / 3.6  # m/s
+RE, IW, M, G = 0.3, 0.5, 700.0, 9.81
+CD, RHO, AREA, CRR = 0.2, 1.2, 2.0, 0.009
+T_END = 60.0
+
+
+def coast_down_reference(t):
+    m_eq = M + 2 * IW / RE**2
+    a = 0.5 * CD * RHO * AREA
+    b = CRR * M * G
+    return np.sqrt(b / a) * np.tan(np.arctan(V0 * np.sqrt(a / b)) - np.sqrt(a * b) * t / m_eq)
+
+
+@pytest.fixture(scope="module")
+def coast():
+    s = System("c", body=VehicleBody(v0=V0), wf=Wheel(w=V0 / RE), wr=Wheel(w=V0 / RE),
+               brk=SignalSource(level=0.0), axle_f=TorqueSource(tau0=0.0),
+               axle_r=TorqueSource(tau0=0.0))
+    s.connect(s.wf.body, s.wr.body, s.body.body)
+    s.connect(s.body.fz_out, s.wf.fz, s.wr.fz)
+    s.connect(s.brk.y, s.wf.brake, s.wr.brake)
+    s.connect(s.axle_f.flange, s.wf.flange)  # free axles: no drive torque
+    s.connect(s.axle_r.flange, s.wr.flange)
+    t = np.linspace(0.0, T_END, 61)
+    return compile_model(s).simulate(t, inputs={"body.grade": ([0.0, T_END], [0.0, 0.0])})
+
+
+def test_coast_down_matches_analytic(coast):
+    t = coast.time.values
+    v = coast["body.v"].values
+    assert v[0] == pytest.approx(V0, rel=1e-12)
+    # 0.2 %: the model differs from m_eq dv/dt = -(a v^2 + b) only by the tyre slip
+    # (~3e-5 here) and tanh(v/0.1) = 1 - 1e-20; measured deviation ~5e-7
+    np.testing.assert_allclose(v, coast_down_reference(t), rtol=2e-3)
+
+
+def test_coast_down_wheels_roll_with_body(coast):
+    # free rolling wheels: the slip is tiny (the tyre only carries the wheel's own
+    # deceleration torque), |kappa| < 1e-3
+    assert np.max(np.abs(coast["wf.slip"].values)) < 1e-3
+    np.testing.assert_allclose(coast["wf.w"].values * RE, coast["body.v"].values, rtol=1e-3)
+
+
+def test_coast_down_energy_balance(coast):
+    # kinetic energy lost (body + wheels) = aero + rolling + tyre slip losses
+    v = coast["body.v"].values
+    w = coast["wf.w"].values, coast["wr.w"].values
+    ke = 0.5 * M * v**2 + 0.5 * IW * (w[0] ** 2 + w[1] ** 2)
+    dissipated = (coast["body.e_aero"].values + coast["body.e_roll"].values
+                  + coast["wf.e_slip"].values + coast["wr.e_slip"].values)
+    # all terms are states integrated at reltol 1e-10: 1e-6 of the initial energy
+    np.testing.assert_allclose(ke[0] - ke, dissipated, atol=1e-6 * ke[0])
