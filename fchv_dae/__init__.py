@@ -10,4 +10,4 @@ from . import cycles, errors, vehicles  # noqa: E402
 from .inspect import inspect_model as inspect  # noqa: E402
 from .simulation import simulate  # noqa: E402
 
-__all__ = ["__version__", "cycles", "inspect", "simulate", "vehicles"]
+__all__ = ["__version__", "cycles", "errors", "inspect", "simulate", "vehicles"]

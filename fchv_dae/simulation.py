@@ -15,7 +15,7 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
-from .core import SolverOptions, compile_model
+from .core import SolverOptions, cached_model
 from .errors import ParameterError
 from .metrics import compute_metrics
 from .vehicles import resolve_path
@@ -43,35 +43,15 @@ FRIENDLY = {
 }
 
 
-def _model(vehicle):
-    m = getattr(vehicle, "_compiled_cache", None)
-    if m is None:
-        m = compile_model(vehicle, VEHICLE_OPTIONS)
-        object.__setattr__(vehicle, "_compiled_cache", m)
-    return m
+def check_params(model, params: dict | None) -> tuple[dict[str, float], dict[str, float]]:
+    """Resolve paths and check values; raises ParameterError naming the field.
 
-
-def check_params(model, params: dict | None) -> dict[str, float]:
-    """Resolve paths and check values; raises ParameterError naming the field."""
-    out = {}
-    for k, v in (params or {}).items():
-        path = resolve_path(k)
-        if path not in model.flat.parameters:
-            import difflib
-
-            close = difflib.get_close_matches(path, model.flat.parameters, n=3)
-            raise ParameterError(f"unknown parameter {k!r}"
-                                 + (f"; did you mean {', '.join(close)}?" if close else "")
-                                 + " (list them with `fchv params`)")
-        try:
-            fv = float(v)
-        except (TypeError, ValueError):
-            raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
-        if not np.isfinite(fv):
-            raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
-        out[path] = fv
-    merged = dict(model.flat.parameters)
-    merged.update(out)
+    Returns the user's overrides by model path and the value of every parameter.
+    """
+    out = {resolve_path(k): v for k, v in (params or {}).items()}
+    # names, numbers, finiteness; the specific checks below come before the bounds
+    merged = model.parameter_values(out, check_bounds=False)
+    out = {k: merged[k] for k in out}
     if merged.get("stack.n_cells", 1) <= 0 or merged.get("stack.n_cells", 1) != round(
             merged.get("stack.n_cells", 1)):
         raise ParameterError(f"stack.n_cells = {merged['stack.n_cells']} must be a positive "
@@ -93,8 +73,8 @@ def check_params(model, params: dict | None) -> dict[str, float]:
             "stack.v_max_cell", 1) * merged.get("stack.i_max", 1):
         raise ParameterError("hcu.p_threshold is above the stack's maximum power; the paper "
                              "sets P_th <= FC nominal power")
-    model.parameter_vector(out)  # bounds of every parameter
-    return out
+    model.check_bounds(out)
+    return out, merged
 
 
 def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.0,
@@ -119,15 +99,14 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     if not (np.isfinite(output_step) and output_step > 0):
         raise ParameterError(f"output_step = {output_step} must be a positive number of "
                              "seconds")
-    model = _model(vehicle) if options is None else compile_model(vehicle, options)
-    p = check_params(model, params)
+    model = cached_model(vehicle, options or VEHICLE_OPTIONS)
+    p, pv = check_params(model, params)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
     ds = model.simulate(t, params=p, inputs={"driver.v_ref": (cycle.time, cycle.speed),
                                              "body.grade": (cycle.time, cycle.grade)})
-    pv = dict(zip(model.p_names, model.parameter_vector(p), strict=True))
     for name, (src, long) in FRIENDLY.items():
         ds[name] = ds[src].copy()
         ds[name].attrs["long_name"] = long

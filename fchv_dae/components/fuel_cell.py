@@ -46,7 +46,8 @@ M_H2 = 2.016e-3  # kg/mol
 ATM = 1.01325  # bar per atm
 
 
-def _gas(T, p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2):
+def _gas(p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2):
+    """Partial pressures P_H2, P_O2, P_H2O [atm] (numbers or sympy expressions)."""
     pf, pa = p_fuel_bar / ATM, p_air_bar / ATM
     p_h2 = (1 - u_h2) * x * pf
     p_o2 = (1 - u_o2) * y * pa
@@ -54,9 +55,10 @@ def _gas(T, p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2):
     return p_h2, p_o2, p_h2o
 
 
-def _nernst(T, p_h2, p_o2, p_h2o, z=2.0):
-    return (1.229 + (T - 298.15) * (-44.43 / (z * F_FARADAY))
-            + R_GAS * T / (z * F_FARADAY) * math.log(p_h2 * math.sqrt(p_o2) / p_h2o))
+def _nernst(T, p_h2, p_o2, p_h2o, z, F, R):
+    """Nernst voltage per cell [V] (numbers or sympy expressions)."""
+    return (1.229 + (T - 298.15) * (-44.43 / (z * F))
+            + R * T / (z * F) * sp.log(p_h2 * sp.sqrt(p_o2) / p_h2o))
 
 
 def datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max):
@@ -147,8 +149,8 @@ class FuelCellStack(Component):
         """
         na, r, i0 = datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max)
         z = 2.0
-        p_h2, p_o2, p_h2o = _gas(T, p_fuel, p_air, x_h2, y_o2, w_h2o, u_h2, u_o2)
-        en = _nernst(T, p_h2, p_o2, p_h2o, z)
+        p_h2, p_o2, p_h2o = _gas(p_fuel, p_air, x_h2, y_o2, w_h2o, u_h2, u_o2)
+        en = float(_nernst(T, p_h2, p_o2, p_h2o, z, F_FARADAY, R_GAS))
         a_cell = na / n_cells
         alpha = R_GAS * T / (z * a_cell * F_FARADAY)
         kc = (v0 / n_cells) / en
@@ -173,12 +175,9 @@ class FuelCellStack(Component):
 
     def equations(self):
         N, T, z, F, R = self.n_cells, self.T, self.z, self.F, self.R
-        pf, pa = self.p_fuel / ATM, self.p_air / ATM
-        p_h2 = (1 - self.u_h2) * self.x_h2 * pf
-        p_o2 = (1 - self.u_o2) * self.y_o2 * pa
-        p_h2o = (self.w_h2o + 2 * self.y_o2 * self.u_o2) * pa
-        en = (1.229 + (T - 298.15) * (-44.43 / (z * F))
-              + R * T / (z * F) * sp.log(p_h2 * sp.sqrt(p_o2) / p_h2o))
+        p_h2, p_o2, p_h2o = _gas(self.p_fuel, self.p_air, self.x_h2, self.y_o2, self.w_h2o,
+                                 self.u_h2, self.u_o2)
+        en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R)
         i, eps = self.i, self.i_smooth
         i_eff = (i + self.i0 + sp.sqrt((i - self.i0) ** 2 + eps**2)) / 2
         return [

@@ -36,7 +36,7 @@ from .sym2casadi import SympyToCasadi
 from .symbols import time as TIME
 
 
-@dataclass
+@dataclass(frozen=True)
 class SolverOptions:
     """Numerical settings (all recorded in the results' provenance).
 
@@ -115,12 +115,10 @@ class CompiledModel:
                 env[sp.Symbol(st_[1])] = tr(st_[2])
             else:
                 alg.extend(tr(fs.equations[i].residual) for i in st_[2])
-        self.translate = tr
         F = ca.vertcat(*alg) if alg else ca.SX(0, 1)
         wexpr = ca.vertcat(*[env[der_symbol(n)] for n in self.x_names])
         zz = z
         args = [x, zz, p, d, u, du, t]
-        self._args = args
         self.alg_fun = ca.Function("alg", args, [F])
         self.ode_fun = ca.Function("ode", args, [wexpr])
         # full residual over [der(x); all algebraics] (verification and diagnostics)
@@ -136,7 +134,6 @@ class CompiledModel:
         # integrator in scaled time
         u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
         P = ca.vertcat(p, d, u0, du, t0, h)
-        self._np = npar + nd + 2 * nu + 2
         sargs = (x, zz, p, d, u0 + du * tau * h, du, t0 + tau * h)
         dae = {"x": x, "p": P, "t": tau, "ode": h * self.ode_fun(*sargs)}
         if nz:
@@ -209,7 +206,12 @@ class CompiledModel:
         self.guess = np.array([fs.guess.get(n, 0.0) for n in self.z_names])
 
     # ------------------------------------------------------------------
-    def parameter_vector(self, params: dict | None) -> np.ndarray:
+    def parameter_values(self, params: dict | None, check_bounds: bool = True) -> dict:
+        """Every parameter's value, ``params`` overriding the defaults.
+
+        Raises ParameterError for an unknown name (with close matches), a value
+        that is not a finite number, or (``check_bounds``) one outside its bounds.
+        """
         vals = dict(self.flat.parameters)
         for k, v in (params or {}).items():
             if k not in vals:
@@ -224,12 +226,23 @@ class CompiledModel:
                 raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
             if not math.isfinite(fv):
                 raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
+            vals[k] = fv
+        if check_bounds:
+            self.check_bounds({k: vals[k] for k in (params or {})})
+        return vals
+
+    def check_bounds(self, values: dict) -> None:
+        """ParameterError for the first value outside its parameter's bounds."""
+        for k, fv in values.items():
             info = self.flat.info[k]
             lo, hi = info.bounds
             if (lo is not None and fv < lo) or (hi is not None and fv > hi):
                 raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
                                      f"[{lo}, {hi}] ({info.unit})")
-            vals[k] = fv
+
+    def parameter_vector(self, params: dict | None) -> np.ndarray:
+        """Parameter values in the order of ``p_names`` (see :meth:`parameter_values`)."""
+        vals = self.parameter_values(params)
         return np.array([vals[n] for n in self.p_names], dtype=float)
 
     def _tables(self, inputs: dict | None):
@@ -302,7 +315,7 @@ class CompiledModel:
 
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
-                 options: SolverOptions | None = None, attrs: dict | None = None):
+                 attrs: dict | None = None):
         """Integrate over the output times ``t`` and return an xarray.Dataset.
 
         Parameters
@@ -316,7 +329,7 @@ class CompiledModel:
         """
         from .results import make_dataset
 
-        o = options or self.options
+        o = self.options
         tout = np.asarray(t, dtype=float)
         if tout.ndim != 1 or len(tout) < 2 or np.any(np.diff(tout) <= 0) \
                 or not np.all(np.isfinite(tout)):
@@ -384,13 +397,11 @@ class CompiledModel:
                                                     tc, h, en)
                     u_e = u_a + du * (te - a)
                     n_events += len(fired)
-                    d_pre = d.copy()
                     x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
                     x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
                     if n_events > o.max_events:
                         self._raise(f"more than {o.max_events} events: chattering",
                                     te, d, x, zz, p, u_e, du)
-                    del d_pre
                     tc = te
                 if b in out_set:
                     record(b, x, zz, d, u_a + du * (b - a), du)
@@ -450,7 +461,7 @@ class CompiledModel:
                         fb *= 0.5
                     side = -1
             hi, xhi, zzhi, ghi = b, xb, zzb, gb_all
-        fired = [k for k in range(len(g0)) if en[k] and s[k] * g0[k] <= 0 and s[k] * ghi[k] > 0]
+        fired = list(self._crossed(g0, ghi, en))
         return t0 + hi, xhi, zzhi, fired
 
     def _fire(self, fired, te, x, zz, p, d, u, du, log):
@@ -546,21 +557,33 @@ def compile_model(system, options: SolverOptions | None = None) -> CompiledModel
     return CompiledModel(flat, options)
 
 
+def cached_model(system, options: SolverOptions | None = None) -> CompiledModel:
+    """The model of ``system`` compiled with ``options``, compiled once per options.
+
+    Compiled models are kept on the system object, one per distinct
+    :class:`SolverOptions`, so repeated simulations with other parameters or
+    inputs never recompile.
+    """
+    if isinstance(system, CompiledModel):
+        return system
+    options = options or SolverOptions()
+    cache = getattr(system, "_compiled_models", None)
+    if cache is None:
+        cache = {}
+        try:
+            object.__setattr__(system, "_compiled_models", cache)
+        except AttributeError:  # an object that takes no attributes: no cache
+            pass
+    if options not in cache:
+        cache[options] = compile_model(system, options)
+    return cache[options]
+
+
 def simulate(system, t, params=None, inputs=None, options: SolverOptions | None = None):
     """Flatten, compile and simulate ``system`` over output times ``t``.
 
     Returns an :class:`xarray.Dataset` with one variable per model variable.
-    The compiled model is cached on the system object, so repeated calls with
-    other ``params`` do not recompile.
+    The compiled model is cached on the system object (:func:`cached_model`),
+    so repeated calls with other ``params`` do not recompile.
     """
-    if isinstance(system, CompiledModel):
-        model = system
-    else:
-        model = getattr(system, "_compiled_cache", None)
-        if model is None or (options is not None and options != model.options):
-            model = compile_model(system, options)
-            try:
-                object.__setattr__(system, "_compiled_cache", model)
-            except AttributeError:
-                pass
-    return model.simulate(t, params=params, inputs=inputs, options=options)
+    return cached_model(system, options).simulate(t, params=params, inputs=inputs)

@@ -235,7 +235,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
                 info[full] = VarInfo(full, "algebraic", d.unit, d.description,
                                      val, d.bounds, cpath)
                 start_raw[full] = (val, cpath)
-        for cname, con in comp.connectors().items():
+        for con in comp.connectors().values():
             connectors[con.path] = con
             for (vn, unit, desc) in [q for q in (con.potential, con.flow) if q is not None]:
                 full = f"{con.path}.{vn}"

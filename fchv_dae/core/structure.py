@@ -87,7 +87,6 @@ def _matching(incidence: list[list[int]], n_unknowns: int) -> np.ndarray:
 def _alternating_reach(incidence, match_eq, start_eqs=(), start_vars=()):
     """Dulmage-Mendelsohn style reach: from unmatched equations (over part) or
     unmatched variables (under part) along alternating paths."""
-    n_var = 1 + max((c for cs in incidence for c in cs), default=-1)
     match_var = {int(v): i for i, v in enumerate(match_eq) if v >= 0}
     var_eqs: dict[int, list[int]] = {}
     for i, cs in enumerate(incidence):
@@ -113,7 +112,6 @@ def _alternating_reach(incidence, match_eq, start_eqs=(), start_vars=()):
                     if v2 >= 0 and v2 not in vars_:
                         vars_.add(int(v2))
                         stack.append(("v", int(v2)))
-    del n_var
     return sorted(eqs), sorted(vars_)
 
 
@@ -222,18 +220,15 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
         return st
 
     trivial = [i for i, cs in enumerate(incidence) if not cs]
-    if trivial:
+    # an equation in states only is a constraint on states: left to the higher-index test
+    state_set = set(flat.states)
+    if trivial and not any(s.name in state_set for i in trivial
+                           for s in flat.equations[i].residual.free_symbols):
         eqs = _fmt_eqs(flat, trivial)
-        # an equation in states/parameters only: constraint on states -> higher index
-        state_only = [i for i in trivial
-                      if any(s.name in flat.states for s in flat.equations[i].residual.free_symbols)]
-        if state_only:
-            pass  # handled below by the higher-index test
-        else:
-            return fail(OverdeterminedError(
-                "equation(s) with no unknown left (over-determined; likely cause: two "
-                "sources fixing one potential or a parameter-only relation):\n  "
-                + "\n  ".join(eqs), eqs, []))
+        return fail(OverdeterminedError(
+            "equation(s) with no unknown left (over-determined; likely cause: two "
+            "sources fixing one potential or a parameter-only relation):\n  "
+            + "\n  ".join(eqs), eqs, []))
 
     n_eq, n_unk = len(incidence), len(unknowns)
     match = _matching(incidence, n_unk)
@@ -315,10 +310,6 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
         + "\nover-determine their unknowns while "
         + ", ".join(unknowns[k] for k in unmatched_var) + " are left undetermined"
         + (f"\n{hint}" if hint else ""), over_txt, under_names))
-
-
-def free_names(expr: sp.Basic) -> set[str]:
-    return {s.name for s in expr.free_symbols}
 
 
 def _positive_coefficient(a: sp.Basic, positive: set[sp.Symbol]) -> bool:
