@@ -14,6 +14,19 @@ from .core import flatten
 from .core.flatten import FlatSystem
 
 
+def path_latex(name: str) -> str:
+    """LaTeX of a dotted quantity path: upright component path, sympy-style leaf.
+
+    >>> path_latex("wheel_f.re"), path_latex("battery.e_chem")
+    ('\\\\mathrm{wheel\\\\_f}.re', '\\\\mathrm{battery}.e_{chem}')
+    """
+    *comp, leaf = name.split(".")
+    leaf_tex = sp.latex(sp.Symbol(leaf))
+    if not comp:
+        return leaf_tex
+    return "".join(r"\mathrm{" + c.replace("_", r"\_") + "}." for c in comp) + leaf_tex
+
+
 class Report:
     """Inspection report of a flattened model (text, LaTeX, Markdown)."""
 
@@ -51,16 +64,66 @@ class Report:
         return out
 
     def counts(self):
+        """States, algebraics, aliases, equations, parameters, discretes, inputs, guards."""
         return self.flat.counts()
 
-    def structure_text(self) -> str:
+    def matching(self) -> list[tuple[str, str]]:
+        """(equation, unknown it is solved for) of the maximum matching.
+
+        Equations are those the solver sees, i.e. after alias elimination
+        (text with their component in brackets).
+        """
         st = self.flat.structure
-        lines = [f"DAE index: {st.index}",
-                 f"matched equations: {len(st.matching)} of {len(self.flat.equations)}",
+        return [(str(self.flat.equations[i]), st.unknowns[k])
+                for i, k in sorted(st.matching.items())]
+
+    def blocks(self) -> list[dict]:
+        """Block-lower-triangular order: per block, its unknowns and equations.
+
+        A block with more than one equation is an algebraic loop (or a set of
+        coupled derivatives) that is solved simultaneously.
+        """
+        st = self.flat.structure
+        out = []
+        for b in st.blocks:
+            out.append({"size": len(b),
+                        "unknowns": [st.unknowns[st.matching[i]] for i in b],
+                        "equations": [str(self.flat.equations[i]) for i in b]})
+        return out
+
+    def structure_text(self, detail: bool = False) -> str:
+        """Index, matching size, BLT summary; with ``detail`` the matching and
+        every BLT block; for a broken model the diagnosis and offending equations."""
+        st = self.flat.structure
+        n_eq, n_unk = len(self.flat.equations), len(st.unknowns)
+        square = "square" if n_eq == n_unk else "NOT square"
+        lines = [f"equations {n_eq}, unknowns {n_unk} ({square}; after alias elimination)",
+                 f"DAE index: {st.index if st.index is not None else 'undetermined'}",
+                 f"matched equations: {len(st.matching)} of {n_eq}",
                  f"BLT blocks: {len(st.blocks)}; algebraic loops (sizes): "
                  f"{st.loop_sizes or 'none'}"]
         if st.problem:
-            lines.append("problem: " + st.problem)
+            lines.append("PROBLEM: " + st.problem.splitlines()[0])
+            if st.problem_equations:
+                lines.append("offending equations:")
+                lines += [f"  {e}" for e in st.problem_equations]
+            if st.problem_variables:
+                lines.append("unknowns involved: " + ", ".join(st.problem_variables))
+            rest = st.problem.splitlines()[1:]
+            hint = [r for r in rest if r.strip() and r.strip() not in
+                    {e.strip() for e in st.problem_equations}]
+            while hint and hint[-1].rstrip().endswith(":"):  # a header whose list was shown
+                hint.pop()
+            lines += hint
+        if detail and st.blocks:
+            lines += ["", "BLT order (block: unknowns <- equations):"]
+            for k, b in enumerate(self.blocks()):
+                tag = f"loop of {b['size']}" if b["size"] > 1 else "explicit"
+                lines.append(f"  {k + 1:>3} [{tag}] " + ", ".join(b["unknowns"]))
+                lines += [f"        {e}" for e in b["equations"]]
+        elif detail and st.matching:
+            lines += ["", "matching (equation -> unknown):"]
+            lines += [f"  {u:<32} <- {e}" for e, u in self.matching()]
         return "\n".join(lines)
 
     # rendering -----------------------------------------------------------
@@ -76,7 +139,7 @@ class Report:
                                              if self.component else "")
                + (f", mode {self.mode}" if self.mode else ""),
                "counts: " + ", ".join(f"{k} {v}" for k, v in c.items()),
-               self.structure_text(), "", "equations:"]
+               self.structure_text(detail=True), "", "equations (as declared):"]
         for origin, eqs in self._grouped().items():
             out.append(f"  [{origin}]")
             out += [f"    {e.text()}" for e in eqs]
@@ -89,17 +152,39 @@ class Report:
                 if not self.component or any(self.component in m for m in s)]
         return "\n".join(out)
 
-    def to_latex(self) -> str:
-        out = ["\\begin{align}"]
-        rows = [f"{sp.latex(e.lhs)} &= {sp.latex(e.rhs)}" for e in self._eqs]
-        out.append(" \\\\\n".join(rows))
-        out.append("\\end{align}")
-        return "\n".join(out)
+    def _latex_rows(self, names: str, comments: bool = True) -> list[str]:
+        rows = []
+        for origin, eqs in self._grouped().items():
+            if comments:
+                rows.append(f"% {origin}")
+            for e in eqs:
+                kw = {}
+                if names == "path":
+                    kw["symbol_names"] = {x: path_latex(x.name) for x in
+                                          e.lhs.free_symbols | e.rhs.free_symbols}
+                rows.append(f"{sp.latex(e.lhs, **kw)} &= {sp.latex(e.rhs, **kw)} \\\\")
+        if rows and rows[-1].endswith(" \\\\"):
+            rows[-1] = rows[-1][:-3]
+        return rows
+
+    def to_latex(self, env: str = "align", names: str = "sympy", comments: bool = True) -> str:
+        """The equations as one LaTeX ``align`` (or ``aligned``) environment,
+        a ``%`` comment naming the component before each group.
+
+        ``names="sympy"`` typesets each symbol exactly as :func:`sympy.latex`
+        does (``battery.e_{chem}``); ``names="path"`` sets the component path
+        upright and only the variable's own name with subscripts
+        (``\\mathrm{wheel\\_f}.re`` instead of sympy's ``wheel_{f.re}``).
+        """
+        if names not in ("sympy", "path"):
+            raise ValueError(f"names={names!r}: use 'sympy' or 'path'")
+        return "\n".join([f"\\begin{{{env}}}", *self._latex_rows(names, comments),
+                          f"\\end{{{env}}}"])
 
     def to_markdown(self) -> str:
         out = [f"# {self.flat.name}", "", "| quantity | count |", "|---|---|"]
         out += [f"| {k} | {v} |" for k, v in self.counts().items()]
-        out += ["", "```", self.structure_text(), "```", ""]
+        out += ["", "```", self.structure_text(detail=False), "```", ""]
         for origin, eqs in self._grouped().items():
             out.append(f"## {origin}")
             out += [f"- ${e.latex()}$" for e in eqs]
@@ -111,11 +196,15 @@ class Report:
         return "\n".join(out)
 
     def render(self, fmt: str = "text") -> str:
-        return {"text": self.to_text, "latex": self.to_latex,
-                "markdown": self.to_markdown}[fmt]()
+        """``text``, ``latex`` (component paths upright) or ``markdown``."""
+        if fmt == "latex":
+            return self.to_latex(names="path")
+        if fmt not in ("text", "markdown"):
+            raise ValueError(f"format {fmt!r}: use text, latex or markdown")
+        return {"text": self.to_text, "markdown": self.to_markdown}[fmt]()
 
     def _repr_latex_(self):
-        return "$$" + self.to_latex() + "$$"
+        return "$$" + self.to_latex(env="aligned", names="path", comments=False) + "$$"
 
     def _repr_markdown_(self):
         return self.to_markdown()

@@ -326,10 +326,11 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
             der_map[f] = der_symbol(name)
     for n in state_names:
         info[n].kind = "state"
+    # as declared (der() kept, for inspection and LaTeX); the solver gets der symbols
+    original = list(equations)
     if der_map:
         equations = [FlatEquation(e.lhs.xreplace(der_map), e.rhs.xreplace(der_map), e.origin)
                      for e in equations]
-    original = list(equations)
 
     # alias elimination -------------------------------------------------
     unknown_syms = {sp.Symbol(n) for n, v in info.items() if v.kind in ("algebraic", "state")}

@@ -51,6 +51,9 @@ class Structure:
     differentiate : dict[int, int]
         For a higher-index system, how many times each equation must be
         differentiated (Pantelides).
+    problem, problem_equations, problem_variables : str, list[str], list[str]
+        When the system is not a square index-0/1 DAE: the diagnosis, the
+        offending equations (text with their component) and unknowns.
     """
 
     unknowns: list[str]
@@ -60,6 +63,8 @@ class Structure:
     index: int | None = None
     differentiate: dict[int, int] = field(default_factory=dict)
     problem: str = ""
+    problem_equations: list[str] = field(default_factory=list)
+    problem_variables: list[str] = field(default_factory=list)
 
     @property
     def loop_sizes(self) -> list[int]:
@@ -215,6 +220,8 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
 
     def fail(err):
         st.problem = str(err)
+        st.problem_equations = list(getattr(err, "equations", []) or [])
+        st.problem_variables = list(getattr(err, "variables", []) or [])
         if raise_errors:
             raise err
         return st

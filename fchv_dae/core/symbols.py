@@ -19,8 +19,23 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-#: Time derivative operator: ``der(x)`` marks ``x`` as a differential state.
-der = sp.Function("der")
+
+class der(sp.Function):
+    """Time derivative operator: ``der(x)`` marks ``x`` as a differential state.
+
+    Printed ``der(x)`` as text (Modelica's spelling) and
+    :math:`\\frac{\\mathrm{d} x}{\\mathrm{d} t}` in LaTeX.
+    """
+
+    nargs = 1
+
+    def _latex(self, printer):
+        arg = printer._print(self.args[0])
+        return r"\frac{\mathrm{d} " + arg + r"}{\mathrm{d} t}"
+
+    def _sympystr(self, printer):
+        return f"der({printer._print(self.args[0])})"
+
 
 #: The independent variable (simulation time, s).
 time = sp.Symbol("time")

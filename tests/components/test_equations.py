@@ -1,6 +1,5 @@
 """Inspection of equations: the flattened Battery equations keep the component's own."""
 
-import pytest
 import sympy as sp
 
 from fchv_dae.components.battery import Battery
@@ -44,11 +43,6 @@ def test_every_algebraic_battery_equation_survives_flattening():
         assert _latex(eq) in flat_latex
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "flatten() replaces der(x) by a plain Symbol named 'der(x)' before storing "
-    "original_equations, so FlatEquation.latex() typesets it as a symbol name: "
-    "'der(battery.e_{chem)}' (unbalanced subscript group swallowing the ')') instead of "
-    "sympy's '\\operatorname{der}{\\left(battery.e_{chem} \\right)}'"))
 def test_battery_derivative_equations_latex_in_flat_system():
     s = bench()
     flat = flatten(s)
@@ -57,3 +51,7 @@ def test_battery_derivative_equations_latex_in_flat_system():
     assert len(differential) == 3  # it, e_chem, e_loss
     for eq in differential:
         assert _latex(eq) in flat_latex
+    # and it typesets as a derivative, with balanced braces
+    one = _latex(differential[1])
+    assert r"\frac{\mathrm{d} battery.e_{chem}}{\mathrm{d} t}" in one
+    assert one.count("{") == one.count("}")
