@@ -46,8 +46,13 @@ class SolverOptions:
         solution (1e-8: 3e-6 V). Algebraic variables are left out of IDAS's error test
         (``suppress_algebraic``): their initial derivative is unknown at each restart.
     event_tol : width of the final bracket of an event time [s].
-    max_segment : longest single integrator call [s] (guards are checked at
-        least this often, so two crossings closer than this may be missed).
+    max_segment : longest step between two guard checks [s] (two crossings of
+        one guard closer than this may be missed).
+    chunk : most output points one IDAS call covers. Where the output times are
+        uniform (spacing <= max_segment) and the inputs' slopes constant, one call
+        returns up to ``chunk`` points and the guards are checked at each of
+        them; a call that hits an event is cut at the sub-interval of the
+        crossing. 1 restarts IDAS at every output time.
     max_num_steps : IDAS step limit per call.
     max_event_iterations : limit of cascaded events at one time instant.
     max_events : limit of events over a run (protects against chattering).
@@ -57,6 +62,7 @@ class SolverOptions:
     reltol: float = 1e-10
     event_tol: float = 1e-9
     max_segment: float = 1.0
+    chunk: int = 16
     max_num_steps: int = 20000
     max_event_iterations: int = 50
     max_events: int = 100000
@@ -141,7 +147,10 @@ class CompiledModel:
         o = self.options
         iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
                  "calc_ic": True, "suppress_algebraic": True,
-                 "print_stats": False}
+                 "print_stats": False,
+                 # IDACalcIC's line-search failures are handled (fallback below);
+                 # SUNDIALS would print each one to stderr
+                 "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
         self.integrator = ca.integrator("dae", "idas", dae, 0.0, 1.0, iopts)
@@ -151,6 +160,8 @@ class CompiledModel:
         # skips IDACalcIC is the fallback.
         self._dae, self._iopts = dae, iopts
         self._integrator_noic = None
+        self._grid_integrators: dict[int, ca.Function] = {}
+        self._grid_guards: dict[int, ca.Function] = {}
         # consistent initialisation: solve alg(z; x, ...) = 0
         par = ca.vertcat(x, p, d, u, du, t)
         if nz:
@@ -313,6 +324,44 @@ class CompiledModel:
         return np.array(r["xf"]).ravel(), (np.array(r["zf"]).ravel() if self.z_names
                                             else zz)
 
+    def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k):
+        """One IDAS call over ``[t0, t0 + h]`` returning ``k`` equally spaced points."""
+        integ = self._grid_integrators.get(k)
+        if integ is None:
+            grid = [float(i) / k for i in range(1, k + 1)]
+            integ = ca.integrator(f"dae_grid{k}", "idas", self._dae, 0.0, grid, self._iopts)
+            self._grid_integrators[k] = integ
+        P = np.concatenate([p, d, u0, du, [t0, h]])
+        r = integ(x0=x, z0=zz, p=P)
+        X = np.array(r["xf"]).reshape(len(x), k)
+        Z = np.array(r["zf"]).reshape(len(zz), k) if self.z_names else np.zeros((0, k))
+        return X, Z
+
+    def _guards_grid(self, X, Z, p, d, U, du, ts):
+        if not self.event_names:
+            return np.zeros((0, X.shape[1]))
+        k = X.shape[1]
+        fn = self._grid_guards.get(k)
+        if fn is None:
+            fn = self._grid_guards[k] = self.guard_fun.map(k)
+        return np.array(fn(X, Z, p, d, U, du, ts.reshape(1, -1))).reshape(-1, k)
+
+    def _uniform_ahead(self, tout, j, tc, b):
+        """How many output times from ``tout[j]`` on are equally spaced after ``tc``
+        and inside ``(tc, b]`` (at most ``options.chunk``), and their spacing."""
+        o = self.options
+        ahead = tout[j:j + o.chunk]
+        if len(ahead) < 2:
+            return 0, 0.0
+        dt = ahead[0] - tc
+        if not 0 < dt <= o.max_segment:
+            return 0, 0.0
+        eps = 1e-9 * max(1.0, abs(b))
+        ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
+                                   <= eps)
+        k = len(ok) if ok.all() else int(np.argmin(ok))
+        return k, dt
+
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
                  attrs: dict | None = None):
@@ -338,10 +387,11 @@ class CompiledModel:
         p = self.parameter_vector(params)
         tabs = self._tables(inputs)
         t0, tf = float(tout[0]), float(tout[-1])
-        bps = [tout]
+        # input segments: between table breakpoints the inputs are linear in time
+        bps = [np.array([t0, tf])]
         for tt, _ in tabs:
             bps.append(tt[(tt > t0) & (tt < tf)])
-        grid = np.unique(np.concatenate(bps))
+        edges = np.unique(np.concatenate(bps))
         nu = len(tabs)
 
         def input_on(a, b):
@@ -353,23 +403,36 @@ class CompiledModel:
 
         d = np.array([self.flat.discretes[n] for n in self.d_names], dtype=float)
         x = np.array(self.start_fun(p)).ravel()
-        u, du = input_on(grid[0], grid[1])
+        u, du = input_on(edges[0], edges[1])
         zz = self._solve_alg(self.guess.copy(), x, p, d, u, du, t0)
         log: list[dict] = []
         x, zz, d = self._cascade(t0, x, zz, p, d, u, du, log, initial=True)
 
         rec_t, rec = [], []
-        out_set = set(tout.tolist())
         n_events = 0
+        n_out = len(tout)
+        j = 1  # next output time to record
 
         def record(tt, x, zz, d, u, du):
             rec_t.append(tt)
             rec.append((x.copy(), zz.copy(), d.copy(), u.copy(), du.copy()))
 
+        def handle(cand, g0, xa, zza, x1, zz1, d, ua, du, ta, h, en):
+            nonlocal n_events
+            te, x, zz, fired = self._locate(cand, g0, xa, zza, x1, zz1, p, d, ua, du, ta, h, en)
+            u_e = ua + du * (te - ta)
+            n_events += len(fired)
+            x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
+            x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
+            if n_events > o.max_events:
+                self._raise(f"more than {o.max_events} events: chattering",
+                            te, d, x, zz, p, u_e, du)
+            return te, x, zz, d
+
         record(t0, x, zz, d, u, du)
         try:
             du_prev = du
-            for a, b in zip(grid[:-1], grid[1:], strict=True):
+            for a, b in zip(edges[:-1], edges[1:], strict=True):
                 u_a, du = input_on(a, b)
                 if nu and not np.array_equal(du, du_prev):
                     # time event: an input's slope jumps at a table breakpoint, so
@@ -378,33 +441,57 @@ class CompiledModel:
                     x, zz, d = self._time_event(a, x, zz, p, d, u_a, du_prev, du, log)
                 du_prev = du
                 tc = a
+                g_known = None  # guards at the current point, when already evaluated
                 while tc < b - 1e-14 * max(1.0, abs(b)):
-                    h = min(b - tc, o.max_segment)
                     uc = u_a + du * (tc - a)
-                    g0 = self._guards(x, zz, p, d, uc, du, tc)
+                    g0 = (self._guards(x, zz, p, d, uc, du, tc) if g_known is None
+                          else g_known)
+                    g_known = None
                     en = np.array(self.cond_fun(d, p)).ravel() > 0.5 if len(g0) else g0
+                    k, dt = (self._uniform_ahead(tout, j, tc, b) if o.chunk > 1
+                             else (0, 0.0))
+                    if k >= 2:
+                        try:
+                            X, Z = self._integrate_grid(x, zz, p, d, uc, du, tc, k * dt, k)
+                        except RuntimeError:
+                            k = 0  # retry this stretch one output step at a time
+                    if k >= 2:
+                        ts = tout[j:j + k]
+                        U = (u_a[:, None] + du[:, None] * (ts - a)[None, :] if nu
+                             else np.zeros((0, k)))
+                        G = self._guards_grid(X, Z, p, d, U, du, ts)
+                        ta, xa, zza, ga, ua = tc, x, zz, g0, uc
+                        hit = False
+                        for i in range(k):
+                            cand = self._crossed(ga, G[:, i], en)
+                            if cand.size:
+                                tc, x, zz, d = handle(cand, ga, xa, zza, X[:, i], Z[:, i], d,
+                                                      ua, du, ta, ts[i] - ta, en)
+                                hit = True
+                                break
+                            ta, xa, zza, ga, ua = ts[i], X[:, i], Z[:, i], G[:, i], U[:, i]
+                            record(ts[i], xa, zza, d, ua, du)
+                            j += 1
+                        if not hit:
+                            tc, x, zz, g_known = ta, xa, zza, ga
+                        continue
+                    target = min(tout[j], b) if j < n_out else b
+                    h = min(target - tc, o.max_segment)
                     try:
                         x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
                     except RuntimeError as exc:
                         self._raise(f"IDAS failed on [{tc:.6g}, {tc + h:.6g}] s: "
                                     f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p, uc, du)
-                    g1 = self._guards(x1, zz1, p, d, uc + du * h, du, tc + h)
+                    t1 = target if h == target - tc else tc + h
+                    g1 = self._guards(x1, zz1, p, d, u_a + du * (t1 - a), du, t1)
                     cand = self._crossed(g0, g1, en)
-                    if not cand.size:
-                        x, zz, tc = x1, zz1, tc + h
+                    if cand.size:
+                        tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, uc, du, tc, h, en)
                         continue
-                    te, x, zz, fired = self._locate(cand, g0, x, zz, x1, zz1, p, d, uc, du,
-                                                    tc, h, en)
-                    u_e = u_a + du * (te - a)
-                    n_events += len(fired)
-                    x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
-                    x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
-                    if n_events > o.max_events:
-                        self._raise(f"more than {o.max_events} events: chattering",
-                                    te, d, x, zz, p, u_e, du)
-                    tc = te
-                if b in out_set:
-                    record(b, x, zz, d, u_a + du * (b - a), du)
+                    x, zz, tc, g_known = x1, zz1, t1, g1
+                    if j < n_out and tc == tout[j]:
+                        record(tc, x, zz, d, u_a + du * (tc - a), du)
+                        j += 1
         except SimulationError as err:
             err.partial = make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
             raise
@@ -443,7 +530,12 @@ class CompiledModel:
             while b - a > tol and it < 200:
                 it += 1
                 m = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-                if not (a < m < b) or it % 8 == 0:
+                if a - tol < m < a + 0.5 * tol:
+                    # the secant puts the root at a (e.g. an input-driven guard, linear
+                    # in time, evaluated on its root): test just past it. Without this
+                    # the step lands on a itself and the search degrades to bisection.
+                    m = a + 0.5 * tol
+                elif not (a < m < b) or it % 8 == 0:
                     m = 0.5 * (a + b)
                 # keep trial points away from the ends so the bracket shrinks
                 m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
