@@ -8,10 +8,11 @@ from __future__ import annotations
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, "tests/core")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository, for tests.core
 
 
 def median_time(fn, n=5):
@@ -40,8 +41,55 @@ def main():
     t0 = time.perf_counter()
     fd.simulate(veh, cyc)
     print(f"NEDC first run (flatten + compile + simulate): {time.perf_counter() - t0:.2f} s")
-    med = median_time(lambda: fd.simulate(veh, cyc))
-    print(f"NEDC median of 5: {med:.3f} s, real-time factor {cyc.duration / med:.0f}x")
+    med = median_time(lambda: fd.simulate(veh, cyc), n=7)
+    print(f"NEDC median of 7: {med:.3f} s, real-time factor {cyc.duration / med:.0f}x")
+    for name in ("UDDS", "HWFET", "WLTC3b"):
+        c = fd.cycles.get(name)
+        fd.simulate(veh, c)
+        m = median_time(lambda c=c: fd.simulate(veh, c), n=3)
+        print(f"{name} median of 3: {m:.3f} s, real-time factor {c.duration / m:.0f}x")
+    profile_nedc(fd, veh, cyc)
+
+
+def profile_nedc(fd, veh, cyc):
+    """Where one NEDC simulation spends its time (cProfile, cumulative)."""
+    import cProfile
+    import pstats
+
+    from fchv_dae.core.casadi_backend import cached_model
+    from fchv_dae.simulation import VEHICLE_OPTIONS
+
+    model = cached_model(veh, VEHICLE_OPTIONS)
+    steps = {"calls": 0, "steps": 0}
+    grid = model._integrate_grid
+
+    def counted(*a):
+        out = grid(*a)
+        st = model._grid_integrators[a[-1]].stats()
+        steps["calls"] += 1
+        steps["steps"] += st["nsteps"]
+        return out
+
+    model._integrate_grid = counted
+    prof = cProfile.Profile()
+    prof.enable()
+    ds = fd.simulate(veh, cyc)
+    prof.disable()
+    del model._integrate_grid
+    st = pstats.Stats(prof)
+    total = st.total_tt
+    rows = {}
+    for (file, _, fn), (_, _, _, ct, _) in st.stats.items():
+        if file.endswith(("casadi_backend.py", "results.py", "simulation.py", "metrics.py")):
+            rows[fn] = ct
+    print(f"\nprofile of one NEDC run (cumulative times, nested calls counted in each):"
+          f"\n  {total:.3f} s under cProfile, {ds.attrs['n_events']} "
+          f"events; {steps['calls']} multi-point IDAS calls took {steps['steps']} steps")
+    for fn in ("_integrate_grid", "_integrate", "handle", "_locate", "_time_event",
+               "_guards_en", "_guards_grid", "_fire", "_cascade", "_solve_alg",
+               "make_dataset", "compute_metrics"):
+        if fn in rows:
+            print(f"  {fn:<16} {rows[fn]:.3f} s  ({100 * rows[fn] / total:.0f} %)")
 
 
 if __name__ == "__main__":

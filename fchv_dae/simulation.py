@@ -21,8 +21,10 @@ from .metrics import compute_metrics
 from .vehicles import resolve_path
 
 #: Solver settings for vehicles: 1e-6 relative keeps the energy balance closed
-#: to ~1e-4 on NEDC (the core's default 1e-10 is for analytic test circuits).
-VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8)
+#: to ~2e-7 on NEDC (the core's default 1e-10 is for analytic test circuits);
+#: event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
+#: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
+VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6)
 
 #: Friendly names: dataset variable -> (model variable, long name)
 FRIENDLY = {
@@ -107,12 +109,14 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         t = np.append(t, t1)
     ds = model.simulate(t, params=p, inputs={"driver.v_ref": (cycle.time, cycle.speed),
                                              "body.grade": (cycle.time, cycle.grade)})
+    extra = {}
     for name, (src, long) in FRIENDLY.items():
-        ds[name] = ds[src].copy()
-        ds[name].attrs["long_name"] = long
-    ds["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
+        extra[name] = ds[src].copy()
+        extra[name].attrs["long_name"] = long
+    extra["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
         ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
-    ds["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
+    extra["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
+    ds = ds.assign(extra)  # one merge: item-by-item assignment re-merges every time
     metrics = compute_metrics(ds, pv)
     ds.attrs.update(metrics)
     ds.attrs.update({

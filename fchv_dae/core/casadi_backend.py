@@ -171,7 +171,8 @@ class CompiledModel:
                                                "error_on_fail": True})
             self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
                                               {"abstol": 1e-10, "max_iter": 500,
-                                               "error_on_fail": True, "strategy": "linesearch"})
+                                               "error_on_fail": True, "strategy": "linesearch",
+                                               "disable_internal_warnings": True})
         # guards, conditions, actions
         ev = fs.events
         self.event_names = [e.name for e in ev]
@@ -179,9 +180,16 @@ class CompiledModel:
         self.event_has_cond = np.array([e.condition is not None for e in ev], dtype=bool)
         self.guard_fun = ca.Function("guards", args, [ca.vertcat(*[tr(e.guard) for e in ev])
                                                       if ev else ca.SX(0, 1)])
+        # guards and their enabling conditions in one call on one packed vector:
+        # CasADi's per-argument conversion of numpy arrays dominates the cost of
+        # such small functions (about 80 us for seven arguments, 25 us for one)
+        w = ca.vertcat(*args)
+        self._n_guards = len(ev)
         self.cond_fun = ca.Function("conditions", [d, p], [ca.vertcat(
             *[tr(e.condition) if e.condition is not None else ca.SX(1) for e in ev])
             if ev else ca.SX(0, 1)])
+        self._gc_fun = ca.Function("guards_conds", [w], [ca.vertcat(
+            self.guard_fun(*args), self.cond_fun(d, p))])
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
@@ -389,8 +397,9 @@ class CompiledModel:
         t0, tf = float(tout[0]), float(tout[-1])
         # input segments: between table breakpoints the inputs are linear in time
         bps = [np.array([t0, tf])]
-        for tt, _ in tabs:
-            bps.append(tt[(tt > t0) & (tt < tf)])
+        for tt, yy in tabs:
+            kinks = tt[1:-1][_slope_changes(tt, yy)]
+            bps.append(kinks[(kinks > t0) & (kinks < tf)])
         edges = np.unique(np.concatenate(bps))
         nu = len(tabs)
 
@@ -444,10 +453,11 @@ class CompiledModel:
                 g_known = None  # guards at the current point, when already evaluated
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     uc = u_a + du * (tc - a)
-                    g0 = (self._guards(x, zz, p, d, uc, du, tc) if g_known is None
-                          else g_known)
+                    if g_known is None:
+                        g0, en = self._guards_en(x, zz, p, d, uc, du, tc)
+                    else:
+                        g0, en = g_known
                     g_known = None
-                    en = np.array(self.cond_fun(d, p)).ravel() > 0.5 if len(g0) else g0
                     k, dt = (self._uniform_ahead(tout, j, tc, b) if o.chunk > 1
                              else (0, 0.0))
                     if k >= 2:
@@ -473,7 +483,7 @@ class CompiledModel:
                             record(ts[i], xa, zza, d, ua, du)
                             j += 1
                         if not hit:
-                            tc, x, zz, g_known = ta, xa, zza, ga
+                            tc, x, zz, g_known = ta, xa, zza, (ga, en)
                         continue
                     target = min(tout[j], b) if j < n_out else b
                     h = min(target - tc, o.max_segment)
@@ -488,7 +498,7 @@ class CompiledModel:
                     if cand.size:
                         tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, uc, du, tc, h, en)
                         continue
-                    x, zz, tc, g_known = x1, zz1, t1, g1
+                    x, zz, tc, g_known = x1, zz1, t1, (g1, en)
                     if j < n_out and tc == tout[j]:
                         record(tc, x, zz, d, u_a + du * (tc - a), du)
                         j += 1
@@ -498,10 +508,16 @@ class CompiledModel:
         return make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
 
     # ---------------------------------------------------------------- events
-    def _guards(self, x, zz, p, d, u, du, t):
+    def _guards_en(self, x, zz, p, d, u, du, t):
+        """Guard values and which events are enabled (their condition holds)."""
         if not self.event_names:
-            return np.zeros(0)
-        return np.array(self.guard_fun(x, zz, p, d, u, du, t)).ravel()
+            return np.zeros(0), np.zeros(0, dtype=bool)
+        r = np.array(self._gc_fun(np.concatenate([x, zz, p, d, u, du, [t]]))).ravel()
+        k = self._n_guards
+        return r[:k], r[k:] > 0.5
+
+    def _guards(self, x, zz, p, d, u, du, t):
+        return self._guards_en(x, zz, p, d, u, du, t)[0]
 
     def _crossed(self, g0, g1, en):
         if not g0.size:
@@ -582,8 +598,7 @@ class CompiledModel:
         zz = self._solve_alg(zz, x, p, d, u, du_new, te)
         if not self.event_names:
             return x, zz, d
-        g_new = self._guards(x, zz, p, d, u, du_new, te)
-        en = np.array(self.cond_fun(d, p)).ravel() > 0.5
+        g_new, en = self._guards_en(x, zz, p, d, u, du_new, te)
         fired = list(self._crossed(g_old, g_new, en))
         if fired:
             x, zz, d = self._fire(fired, te, x, zz, p, d, u, du_new, log)
@@ -598,8 +613,7 @@ class CompiledModel:
         for _ in range(self.options.max_event_iterations):
             if not self.event_names:
                 return x, zz, d
-            g = self._guards(x, zz, p, d, u, du, te)
-            en = np.array(self.cond_fun(d, p)).ravel() > 0.5
+            g, en = self._guards_en(x, zz, p, d, u, du, te)
             fire = np.nonzero(en & self.event_has_cond & (self.event_dir * g > 0))[0]
             if not fire.size:
                 return x, zz, d
@@ -628,6 +642,17 @@ class CompiledModel:
                 "from": lab(d_old[k]) if k is not None else "",
                 "to": lab(d_new[k]) if k is not None else "",
                 "changes": ";".join(f"{n}:{a:g}->{b:g}" for n, (a, b) in changes.items())}
+
+
+def _slope_changes(tt, yy, rtol=1e-9):
+    """Mask of a table's interior points where the slope changes (kinks).
+
+    Points on a straight line (idling, constant acceleration in 1 Hz tables) are
+    not segment ends: the input is linear across them, and IDAS need not restart.
+    """
+    s = np.diff(yy) / np.diff(tt)
+    ds = np.abs(np.diff(s))
+    return ds > rtol * np.maximum(1.0, np.maximum(np.abs(s[1:]), np.abs(s[:-1])))
 
 
 def compile_model(system, options: SolverOptions | None = None) -> CompiledModel:
