@@ -105,8 +105,14 @@ def cmd_study(a):
 
     if a.action == "run":
         spec = study.Study.from_toml(a.file)
-        ds = study.run_study(spec, a.out, workers=a.workers, scheduler=a.scheduler)
+        from pathlib import Path
+
+        out = a.out or Path(a.file).with_suffix(".nc").name
+        ds = study.run_study(spec, out, workers=a.workers, scheduler=a.scheduler,
+                             restart=a.restart, retry_failed=a.retry_failed,
+                             progress=not a.no_progress)
         print(study.summary_text(ds))
+        print(f"wrote {out}")
     elif a.action == "show":
         print(study.summary_text(study.load_archive(a.file)))
     else:
@@ -144,9 +150,16 @@ def build_parser():
     st = sub.add_parser("study", help="optimisation studies")
     st.add_argument("action", choices=["run", "show", "plot"])
     st.add_argument("file", help="study TOML (run) or archive .nc (show, plot)")
-    st.add_argument("--out", help="archive path (run) or figure path (plot)")
-    st.add_argument("--workers", type=int, default=1)
+    st.add_argument("-o", "--out", help="archive path (run; default: the study file's name "
+                    "with .nc, in the current directory) or figure path (plot; "
+                    "default: the archive's name with .png)")
+    st.add_argument("--workers", type=int, default=1, help="local worker processes (run)")
     st.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    st.add_argument("--restart", action="store_true",
+                    help="discard an existing archive at --out instead of resuming it (run)")
+    st.add_argument("--retry-failed", action="store_true",
+                    help="when resuming, run the failed runs again (run)")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar (run)")
     st.set_defaults(func=cmd_study)
     return p
 

@@ -27,6 +27,17 @@ Optimum
     run), ``optimum_status/message[cycle]``, ``objective_predicted``,
     ``objective_confirmed``, ``constraint_predicted/confirmed[constraint, cycle]``.
 
+Rounds of sequential response surfaces (dimension ``round``)
+    ``run_round[run]`` (the round whose design added the run), ``best_run`` (best
+    design run meeting every constraint, -1: none), ``round_min/max/centre[round,
+    variable]`` (the region), ``round_n_design``, ``round_log_det``, ``round_fit_n/r2/
+    r2_adj/r2_pred/rmse_loo[round, response]``, ``round_coef[round, response, term]``,
+    ``round_optimum[round, variable]``, ``round_objective_predicted/confirmed[round]``,
+    ``round_constraint_predicted/confirmed[round, constraint, cycle]``,
+    ``round_confirm_metrics/status/message``, ``round_optimizer_message``,
+    ``round_fit_error``; attributes ``rounds_planned``, ``trust_region_shrink`` and
+    ``selected_round`` (the round the top-level fits and optimum belong to).
+
 Attributes hold the provenance: ``study_text`` (the study file), ``study_json``
 (canonical form, used to detect a changed study on resume), ``package_version``,
 ``created``, ``started``, ``finished`` (ISO 8601, UTC), ``stage`` and JSON strings for
@@ -63,7 +74,9 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
 __all__ = [
     "RunRecord",
+    "RoundState",
     "ArchiveState",
+    "read_rounds",
     "build_dataset",
     "write_archive",
     "load_archive",
@@ -103,8 +116,48 @@ class RunRecord:
 
 
 @dataclass
+class RoundState:
+    """One round of sequential response-surface optimisation.
+
+    Attributes
+    ----------
+    index : int
+        Round number (0: the design over the whole box).
+    lo, hi : numpy.ndarray
+        The round's region (trust region) in natural units.
+    centre : numpy.ndarray or None
+        The point the region is centred on (``None`` for round 0).
+    rows : list of int
+        Run rows of the round's design (a point simulated before is not repeated).
+    log_det : float
+        ``log det(X'X)`` of the round's design in the region's own coded units.
+    fits, problem, optimum, optimum_natural, confirm, fit_error
+        As in :class:`ArchiveState`, for this round (``optimum`` is ``None`` for a
+        round read back from an archive and not yet recomputed).
+    """
+
+    index: int
+    lo: np.ndarray
+    hi: np.ndarray
+    centre: np.ndarray | None = None
+    rows: list[int] = field(default_factory=list)
+    log_det: float = math.nan
+    fits: dict[tuple[str, str], ResponseFit] = field(default_factory=dict)
+    fit_error: str = ""
+    problem: SurfaceProblem | None = None
+    optimum: OptimumResult | None = None
+    optimum_natural: np.ndarray | None = None
+    confirm: dict[str, RunRecord] = field(default_factory=dict)
+
+
+@dataclass
 class ArchiveState:
-    """Everything the runner knows about a study; :func:`build_dataset` writes it."""
+    """Everything the runner knows about a study; :func:`build_dataset` writes it.
+
+    The top-level ``fits``, ``problem``, ``optimum``, ``optimum_natural`` and
+    ``confirm`` are those of the reported round (:attr:`selected_round`); ``rounds``
+    holds every round.
+    """
 
     study: Study
     natural: np.ndarray
@@ -125,6 +178,9 @@ class ArchiveState:
     finished: str = ""
     stage: str = "running"
     backend: str = ""
+    run_round: list[int] = field(default_factory=list)
+    rounds: list[RoundState] = field(default_factory=list)
+    selected_round: int = -1
 
 
 def package_version() -> str:
@@ -196,8 +252,8 @@ def build_dataset(state: ArchiveState) -> xr.Dataset:
     defaults = np.array(
         [_float_or_nan(state.defaults.get(p)) for p in names], dtype=float
     )
-    ds = xr.Dataset(
-        coords={
+    ds = _Builder(
+        {
             "run": np.arange(n),
             "variable": _str_array(names),
             "cycle": _str_array(cycles),
@@ -215,6 +271,10 @@ def build_dataset(state: ArchiveState) -> xr.Dataset:
     ds["status"] = (("run", "cycle"), status)
     ds["message"] = (("run", "cycle"), message)
     ds["elapsed_s"] = (("run", "cycle"), elapsed)
+    run_round = np.zeros(n, dtype=np.int32)
+    run_round[: len(state.run_round)] = np.asarray(state.run_round[:n], dtype=np.int32)
+    ds["run_round"] = ("run", run_round)
+    ds["run_round"].attrs["description"] = "optimisation round whose design added the run"
     ds["design"].attrs["description"] = "design points in natural units"
     ds["design_coded"].attrs["description"] = "design points in coded units [-1, 1]"
     ds["status"].attrs["description"] = "pending, ok or failed"
@@ -289,6 +349,15 @@ def build_dataset(state: ArchiveState) -> xr.Dataset:
                     confirmed.append(c_values[i, j] if c_status[i] == "ok" else np.nan)
                 ds["optimum_confirmed"] = ("response", np.array(confirmed, dtype=float))
 
+    best = best_feasible_run(obj_meas, con_meas, study.objective.sense)
+    ds["best_run"] = np.int32(-1 if best is None else best)
+    ds["best_run"].attrs["description"] = (
+        "design run with the best measured objective among those meeting every constraint "
+        "(-1: none)"
+    )
+    if state.rounds:
+        _add_rounds(ds, state, metrics)
+
     optimizer_info: dict[str, Any] = {}
     if state.optimum is not None:
         optimizer_info = {
@@ -319,10 +388,215 @@ def build_dataset(state: ArchiveState) -> xr.Dataset:
             "optimizer_json": json.dumps(optimizer_info),
             "backend": state.backend,
             "fixed_json": json.dumps(dict(study.fixed)),
+            "rounds_planned": int(study.optimizer.rounds),
+            "trust_region_shrink": float(study.optimizer.shrink),
+            "selected_round": int(state.selected_round),
             "Conventions": "CF-1.8",
         }
     )
-    return ds
+    return ds.dataset()
+
+
+class _Builder:
+    """Collects variables like a Dataset does, then builds one Dataset in one go.
+
+    (Assigning ~80 variables one by one to an ``xarray.Dataset`` aligns each of them
+    and cost most of a checkpoint.)
+    """
+
+    def __init__(self, coords: Mapping[str, Any]) -> None:
+        self.coords: dict[str, np.ndarray] = {k: np.asarray(v) for k, v in coords.items()}
+        self.vars: dict[str, xr.Variable] = {}
+        self.attrs: dict[str, Any] = {}
+
+    def __setitem__(self, name: str, value: Any) -> None:
+        if isinstance(value, tuple):
+            dims, data = value
+            dims = (dims,) if isinstance(dims, str) else tuple(dims)
+            self.vars[name] = xr.Variable(dims, np.asarray(data))
+        else:
+            self.vars[name] = xr.Variable((), np.asarray(value))
+
+    def __getitem__(self, name: str) -> xr.Variable:
+        if name in self.vars:
+            return self.vars[name]
+        return xr.Variable((name,), self.coords[name])
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.vars or name in self.coords
+
+    def assign_coords(self, **coords: Any) -> _Builder:
+        self.coords.update({k: np.asarray(v) for k, v in coords.items()})
+        return self
+
+    @property
+    def sizes(self) -> dict[str, int]:
+        return {k: int(v.shape[0]) for k, v in self.coords.items()}
+
+    def dataset(self) -> xr.Dataset:
+        return xr.Dataset(self.vars, coords={k: (k, v) for k, v in self.coords.items()},
+                          attrs=self.attrs)
+
+
+def best_feasible_run(
+    objective: np.ndarray, margins: np.ndarray | None, sense: str = "minimize"
+) -> int | None:
+    """Index of the best measured objective among runs meeting every constraint.
+
+    Parameters
+    ----------
+    objective : numpy.ndarray
+        Measured objective per run (NaN: the run is incomplete).
+    margins : numpy.ndarray or None
+        Constraint margins per run (any shape ``(n, ...)``; ``>= 0`` holds).
+    sense : {"minimize", "maximize"}
+
+    Examples
+    --------
+    >>> best_feasible_run(np.array([3.0, 1.0, 2.0, np.nan]),
+    ...                   np.array([[0.1], [-0.1], [0.0], [1.0]]))
+    2
+    """
+    objective = np.asarray(objective, dtype=float)
+    ok = np.isfinite(objective)
+    if margins is not None and np.size(margins):
+        m = np.asarray(margins, dtype=float).reshape(objective.size, -1)
+        ok &= np.all(m >= 0, axis=1)
+    if not ok.any():
+        return None
+    value = -objective if sense == "maximize" else objective
+    return int(np.flatnonzero(ok)[np.argmin(value[ok])])
+
+
+def _response_keys(study: Study) -> list[tuple[str, str]]:
+    return [(m, c) for m in study.response_metrics for c in study.cycle_names]
+
+
+def _add_rounds(ds: _Builder, state: ArchiveState, metrics: list[str]) -> None:
+    """Per-round variables (dimension ``round``) of sequential RSM."""
+    study = state.study
+    cycles = study.cycle_names
+    rounds = state.rounds
+    R, k = len(rounds), len(study.variables)
+    n_con = len(study.constraints)
+    ds.coords["round"] = np.arange(R)
+    box = np.full((2, R, k), np.nan)
+    centre = np.full((R, k), np.nan)
+    opt = np.full((R, k), np.nan)
+    log_det = np.full(R, np.nan)
+    n_design = np.zeros(R, dtype=np.int32)
+    pred = np.full(R, np.nan)
+    conf = np.full(R, np.nan)
+    con_pred = np.full((R, n_con, len(cycles)), np.nan)
+    con_conf = np.full((R, n_con, len(cycles)), np.nan)
+    c_values = np.full((R, len(cycles), len(metrics)), np.nan)
+    c_status = np.full((R, len(cycles)), "pending", dtype=object)
+    c_message = np.full((R, len(cycles)), "", dtype=object)
+    fit_error = np.full(R, "", dtype=object)
+    opt_message = np.full(R, "", dtype=object)
+    keys = _response_keys(study)
+    with_fits = "term" in ds.coords
+    p = ds.sizes["term"] if with_fits else 0
+    stats = {s: np.full((R, len(keys)), np.nan) for s in ("n", "r2", "r2_adj", "r2_pred",
+                                                          "rmse_loo")}
+    coef = np.full((R, len(keys), p), np.nan)
+    for r, rnd in enumerate(rounds):
+        box[0, r], box[1, r] = rnd.lo, rnd.hi
+        if rnd.centre is not None:
+            centre[r] = rnd.centre
+        log_det[r] = rnd.log_det
+        n_design[r] = len(rnd.rows)
+        fit_error[r] = rnd.fit_error
+        for q, key in enumerate(keys):
+            fit = rnd.fits.get(key)
+            if fit is None:
+                continue
+            for stat in stats:
+                stats[stat][r, q] = getattr(fit, stat)
+            if with_fits and fit.coef.size == p:
+                coef[r, q] = fit.coef
+        if rnd.optimum_natural is not None:
+            opt[r] = rnd.optimum_natural
+        if rnd.optimum is not None:
+            pred[r] = float(rnd.optimum.fun)
+            opt_message[r] = rnd.optimum.message
+            if n_con:
+                con_pred[r] = np.asarray(rnd.optimum.margins, dtype=float).reshape(
+                    n_con, len(cycles)
+                )
+        for i, c in enumerate(cycles):
+            rec = rnd.confirm.get(c)
+            if rec is None:
+                continue
+            c_status[r, i], c_message[r, i] = rec.status, rec.message
+            for j, m in enumerate(metrics):
+                if m in rec.metrics:
+                    c_values[r, i, j] = rec.metrics[m]
+        conf[r], con_r = _objective_of(study, c_values[r], c_status[r], cycles, metrics)
+        if n_con:
+            con_conf[r] = con_r
+    ds["round_min"] = (("round", "variable"), box[0])
+    ds["round_max"] = (("round", "variable"), box[1])
+    ds["round_min"].attrs["description"] = "region (trust region) of the round, natural units"
+    ds["round_centre"] = (("round", "variable"), centre)
+    ds["round_log_det"] = ("round", log_det)
+    ds["round_n_design"] = ("round", n_design)
+    ds["round_optimum"] = (("round", "variable"), opt)
+    ds["round_objective_predicted"] = ("round", pred)
+    ds["round_objective_confirmed"] = ("round", conf)
+    ds["round_optimizer_message"] = ("round", _str_array(opt_message))
+    ds["round_fit_error"] = ("round", _str_array(fit_error))
+    ds["round_confirm_metrics"] = (("round", "cycle", "metric"), c_values)
+    ds["round_confirm_status"] = (("round", "cycle"), c_status)
+    ds["round_confirm_message"] = (("round", "cycle"), c_message)
+    if n_con:
+        ds["round_constraint_predicted"] = (("round", "constraint", "cycle"), con_pred)
+        ds["round_constraint_confirmed"] = (("round", "constraint", "cycle"), con_conf)
+    if with_fits and "response" in ds.coords and [
+        str(x) for x in ds["response"].values
+    ] == [f"{m}@{c}" for m, c in keys]:
+        for stat, values in stats.items():
+            ds[f"round_fit_{stat}"] = (("round", "response"), values)
+        ds["round_coef"] = (("round", "response", "term"), coef)
+
+
+def read_rounds(
+    ds: xr.Dataset,
+) -> tuple[list[int], list[tuple[np.ndarray | None, dict[str, RunRecord], np.ndarray,
+                                 np.ndarray]]]:
+    """Run rounds and, per archived round, its optimum, finished confirmation runs and
+    region ``(optimum, confirm, lo, hi)``.
+
+    An archive written before rounds existed has one round: its ``optimum`` and
+    ``optimum_*`` confirmation.
+    """
+    n = ds.sizes["run"]
+    run_round = (
+        [int(v) for v in ds["run_round"].values] if "run_round" in ds else [0] * n
+    )
+    cycles = [str(c) for c in ds["cycle"].values]
+    metrics = [str(m) for m in ds["metric"].values]
+    out: list[tuple[np.ndarray | None, dict[str, RunRecord], np.ndarray, np.ndarray]] = []
+    if "round_optimum" in ds:
+        for r in range(ds.sizes["round"]):
+            x = np.asarray(ds["round_optimum"].values[r], dtype=float)
+            recs: dict[str, RunRecord] = {}
+            for i, c in enumerate(cycles):
+                st = str(ds["round_confirm_status"].values[r, i])
+                if st in FINISHED:
+                    recs[c] = RunRecord(
+                        st, str(ds["round_confirm_message"].values[r, i]),
+                        _row_metrics(ds["round_confirm_metrics"].values[r, i], metrics),
+                    )
+            out.append((x if np.all(np.isfinite(x)) else None, recs,
+                        np.asarray(ds["round_min"].values[r], dtype=float),
+                        np.asarray(ds["round_max"].values[r], dtype=float)))
+    else:
+        _, _, _, confirm, optimum = read_records(ds)
+        if optimum is not None:
+            out.append((optimum, confirm, np.asarray(ds["variable_min"].values, dtype=float),
+                        np.asarray(ds["variable_max"].values, dtype=float)))
+    return run_round, out
 
 
 def _float_or_nan(value: Any) -> float:
@@ -355,7 +629,7 @@ def _objective_of(
         return math.nan, np.full((n_con, len(cycles)), np.nan)
 
 
-def _add_fits(ds: xr.Dataset, state: ArchiveState) -> None:
+def _add_fits(ds: _Builder, state: ArchiveState) -> None:
     fits = list(state.fits.values())
     keys = list(state.fits)
     model = fits[0].model
@@ -609,9 +883,14 @@ def summary_text(ds: xr.Dataset) -> str:
                 f"{_fmt(ds['fit_rmse_loo'].values[k], 4):>10}"
             )
 
+    if "round" in ds.dims and ds.sizes["round"] and "round_objective_confirmed" in ds:
+        lines.extend(_rounds_text(ds, names))
+
     obj_meas = ds["objective_measured"].values
     best_run = None
-    if np.isfinite(obj_meas).any():
+    if "best_run" in ds:
+        best_run = int(ds["best_run"].values) if int(ds["best_run"].values) >= 0 else None
+    elif np.isfinite(obj_meas).any():
         order = np.where(np.isfinite(obj_meas), obj_meas, np.nan)
         if a.get("objective_sense") == "maximize":
             order = -order
@@ -625,8 +904,11 @@ def summary_text(ds: xr.Dataset) -> str:
     if "optimum" in ds:
         info = json.loads(a.get("optimizer_json") or "{}")
         lines.append("")
+        n_rounds = ds.sizes.get("round", 1)
+        selected = int(a.get("selected_round", 0))
         lines.append(
-            f"Optimum (SQP/{info.get('method', 'SLSQP')}, "
+            (f"Optimum of round {selected} of {n_rounds} " if n_rounds > 1 else "Optimum ")
+            + f"(SQP/{info.get('method', 'SLSQP')}, "
             f"{'feasible' if info.get('feasible') else 'INFEASIBLE'} on the surfaces, "
             f"{'converged' if info.get('success') else 'not converged'}, "
             f"{info.get('n_starts', '?')} starts):"
@@ -656,14 +938,34 @@ def summary_text(ds: xr.Dataset) -> str:
         + f", baseline {_fmt(base)}"
         + (f", best design run {best_run}: {_fmt(best_val)}" if best_run is not None else "")
     )
+    better = (lambda x, y: x < y) if sense != "maximize" else (lambda x, y: x > y)
+    conf_ok = math.isfinite(conf) and not (
+        "constraint_confirmed" in ds and bool(np.any(ds["constraint_confirmed"].values < 0))
+    )
+    if math.isfinite(conf) and not conf_ok:
+        lines.append("  the confirmed optimum VIOLATES a constraint (see below)")
     if math.isfinite(conf) and math.isfinite(base) and base != 0:
         note = ""
         if "constraint_baseline" in ds:
             violated = int(np.sum(ds["constraint_baseline"].values < 0))
             if violated:
                 note = f" (the baseline violates {violated} constraint(s))"
+        verdict = "better than" if better(conf, base) else "NOT better than"
         lines.append(
-            f"  confirmed optimum vs baseline: {(conf - base) / abs(base) * 100:+.2f} %{note}"
+            f"  confirmed optimum vs baseline (default parameters): "
+            f"{(conf - base) / abs(base) * 100:+.2f} %, {verdict} the baseline{note}"
+        )
+    if best_run is not None and math.isfinite(conf) and (
+        better(best_val, conf) or not conf_ok
+    ):
+        run_round = int(ds["run_round"].values[best_run]) if "run_round" in ds else 0
+        lines.append(
+            f"  NOTE: design run {best_run} (round {run_round}) meets every constraint and "
+            f"measured {_fmt(best_val)}"
+            + (f", {abs(best_val - conf) / abs(conf) * 100:.2f} % better than the confirmed "
+               f"optimum" if better(best_val, conf) else "")
+            + "; the response surfaces did not locate the best point (see the fit "
+            "statistics): consider that run, more rounds or more points"
         )
     if "constraint" in ds.dims:
         lines.append("Constraints (margin >= 0 holds):")
@@ -698,6 +1000,101 @@ def summary_text(ds: xr.Dataset) -> str:
                         f"  confirmation on {c} failed: {ds['optimum_message'].values[i]}"
                     )
     return "\n".join(lines) + "\n"
+
+
+def _plot_convergence(ax: Any, ds: xr.Dataset) -> None:
+    """Measured objective per run by round, the best feasible so far, the confirmed
+    optima (stars) and the baseline (dashed)."""
+    obj = ds["objective_measured"].values
+    n = obj.size
+    feasible = np.isfinite(obj)
+    if "constraint_measured" in ds:
+        feasible &= np.all(ds["constraint_measured"].values.reshape(n, -1) >= 0, axis=1)
+    rounds = ds["run_round"].values if "run_round" in ds else np.zeros(n, dtype=int)
+    order = np.argsort(rounds, kind="stable")  # the order the runs were designed in
+    x = np.arange(n)
+    colours = ["C0", "C1", "C2", "C3", "C4", "C5"]
+    for r in np.unique(rounds):
+        idx = np.flatnonzero(rounds[order] == r)
+        rows = order[idx]
+        c = colours[int(r) % len(colours)]
+        ax.plot(x[idx][feasible[rows]], obj[rows][feasible[rows]], "o", ms=4, color=c,
+                label=f"round {int(r)} runs")
+        ax.plot(x[idx][~feasible[rows]], obj[rows][~feasible[rows]], "o", ms=4, mfc="none",
+                color=c)
+    sign = -1.0 if ds.attrs.get("objective_sense") == "maximize" else 1.0
+    best = np.where(feasible[order], sign * obj[order], np.inf)
+    running = np.minimum.accumulate(best) if n else best
+    if np.isfinite(running).any():
+        ax.step(x, np.where(np.isfinite(running), sign * running, np.nan), "k-", lw=0.8,
+                where="post", label="best feasible run")
+    if "round_objective_confirmed" in ds:
+        for r, value in enumerate(ds["round_objective_confirmed"].values):
+            last = np.flatnonzero(rounds[order] <= r)
+            xr_ = (last.max() + 0.5) if last.size else 0.0
+            ax.plot(xr_, value, "r*", ms=11, label="confirmed optimum" if r == 0 else None)
+    if "objective_baseline" in ds and np.isfinite(float(ds["objective_baseline"])):
+        ax.axhline(float(ds["objective_baseline"]), color="0.4", ls="--", lw=0.9,
+                   label="baseline (defaults)")
+    finite = obj[np.isfinite(obj)]
+    if finite.size >= 4:  # keep the interesting end in view: a few runs are far off
+        q1, q3 = np.percentile(finite, [25, 75])
+        ref = [float(ds["objective_baseline"])] if "objective_baseline" in ds else []
+        lo_, hi_ = float(finite.min()), float(q3 + 3.0 * (q3 - q1))
+        lo_, hi_ = min([lo_, *ref]), max([min(hi_, float(finite.max())), *ref])
+        pad = 0.05 * (hi_ - lo_) or 1.0
+        ax.set_ylim(lo_ - pad, hi_ + pad)
+    ax.set_xlabel("run (hollow: a constraint violated)")
+    ax.set_ylabel(str(ds.attrs.get("objective_expr", "objective")))
+    ax.set_title("convergence", fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def _rounds_text(ds: xr.Dataset, names: list[str]) -> list[str]:
+    a = ds.attrs
+    R = ds.sizes["round"]
+    lines = [
+        "",
+        f"Sequential response surfaces: {R} round(s) done of {a.get('rounds_planned', R)} "
+        f"(trust region x{_fmt(a.get('trust_region_shrink', math.nan), 3)} per round), "
+        f"reported: round {a.get('selected_round', '?')}",
+    ]
+    run_round = ds["run_round"].values if "run_round" in ds else np.zeros(ds.sizes["run"])
+    for r in range(R):
+        region = ", ".join(
+            f"{name} [{_fmt(ds['round_min'].values[r, v])}, {_fmt(ds['round_max'].values[r, v])}]"
+            for v, name in enumerate(names)
+        )
+        lines.append(
+            f"  round {r}: {int(ds['round_n_design'].values[r])} design points "
+            f"({int(np.sum(run_round == r))} new runs); region {region}"
+        )
+        if str(ds["round_fit_error"].values[r]):
+            lines.append(f"    fit failed: {ds['round_fit_error'].values[r]}")
+            continue
+        if "round_fit_r2" in ds:
+            fits = []
+            for k, resp in enumerate(ds["response"].values):
+                r2 = ds["round_fit_r2"].values[r, k]
+                if not math.isfinite(r2):
+                    continue
+                fits.append(
+                    f"{resp} n={int(ds['round_fit_n'].values[r, k])} "
+                    f"R2={_fmt(r2, 3)} predR2={_fmt(ds['round_fit_r2_pred'].values[r, k], 3)} "
+                    f"LOO-RMSE={_fmt(ds['round_fit_rmse_loo'].values[r, k], 3)}"
+                )
+            for text in fits:
+                lines.append(f"    fit {text}")
+        pred = ds["round_objective_predicted"].values[r]
+        conf = ds["round_objective_confirmed"].values[r]
+        feasible = ""
+        if "round_constraint_confirmed" in ds and math.isfinite(conf):
+            ok = bool(np.all(ds["round_constraint_confirmed"].values[r] >= 0))
+            feasible = ", constraints met" if ok else ", a constraint VIOLATED"
+        lines.append(
+            f"    SQP optimum: predicted {_fmt(pred)}, confirmed {_fmt(conf)}{feasible}"
+        )
+    return lines
 
 
 def _surface(ds: xr.Dataset) -> PolynomialModel:
@@ -745,7 +1142,19 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
         sim = sim[np.isfinite(sim)]
         is_constant = sim.size and np.ptp(sim) <= 1e-12 * max(float(np.abs(sim).max()), 1e-300)
         (constant if is_constant else shown).append((k, resp))
-    n_panels = len(shown) + (len(names) if "optimum_coded" in ds else 0)
+    # the reported round's region: its surfaces were fitted to the runs inside it
+    lo_full = ds["variable_min"].values
+    hi_full = ds["variable_max"].values
+    sel = int(ds.attrs.get("selected_round", 0))
+    if "round_min" in ds and 0 <= sel < ds.sizes["round"]:
+        r_lo, r_hi = ds["round_min"].values[sel], ds["round_max"].values[sel]
+    else:
+        r_lo, r_hi = lo_full, hi_full
+    tol = 1e-9 * np.maximum(np.abs(r_hi - r_lo), 1e-300)
+    design = ds["design"].values
+    in_region = np.all((design >= r_lo - tol) & (design <= r_hi + tol), axis=1)
+    region_note = "" if np.all(in_region) else f" (runs in round {sel}'s region)"
+    n_panels = len(shown) + (len(names) if "optimum_coded" in ds else 0) + 1
     ncols = min(4, max(1, n_panels))
     nrows = math.ceil(n_panels / ncols)
     fig = Figure(figsize=(4.0 * ncols, 3.4 * nrows), layout="constrained")
@@ -758,7 +1167,7 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
         metric = str(ds["response_metric"].values[k])
         cycle = str(ds["response_cycle"].values[k])
         i, j = cycles.index(cycle), metrics.index(metric)
-        ok = status[:, i] == "ok"
+        ok = (status[:, i] == "ok") & in_region
         sim = ds["metrics"].values[ok, i, j]
         pred = X[ok] @ ds["coef"].values[k]
         ax.plot(sim, pred, "o", ms=4, label="design runs")
@@ -780,7 +1189,7 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
         ax.ticklabel_format(useOffset=False)
         ax.set_xlabel(f"simulated {metric}")
         ax.set_ylabel("predicted")
-        ax.set_title(f"{resp}  R²={_fmt(ds['fit_r2'].values[k], 4)}", fontsize=9)
+        ax.set_title(f"{resp}  R²={_fmt(ds['fit_r2'].values[k], 4)}{region_note}", fontsize=9)
         ax.legend(fontsize=7)
     if "optimum_coded" in ds and "objective_coef" in ds:
         x_opt = ds["optimum_coded"].values
@@ -792,10 +1201,11 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
             if "constraint_coef" in ds
             else np.zeros((0, model.n_terms))
         )
-        t = np.linspace(-1.0, 1.0, 201)
         for v, name in enumerate(names):
             panel += 1
             ax = fig.add_subplot(nrows, ncols, panel)
+            t = np.linspace(to_coded(r_lo[v], lo[v], hi[v]), to_coded(r_hi[v], lo[v], hi[v]),
+                            201)
             pts = np.repeat(x_opt[None, :], t.size, axis=0)
             pts[:, v] = t
             F = model.matrix(pts)
@@ -815,6 +1225,8 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
             ax.set_xlabel(name)
             ax.set_ylabel(f"{ds.attrs.get('objective_expr', 'objective')}")
             ax.set_title("objective slice through the optimum", fontsize=9)
+    panel += 1
+    _plot_convergence(fig.add_subplot(nrows, ncols, panel), ds)
     title = f"study {ds.attrs.get('study_name', '')}"
     if constant:
         title += "  (constant, not shown: " + ", ".join(r for _, r in constant) + ")"

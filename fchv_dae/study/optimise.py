@@ -235,6 +235,11 @@ def sqp_minimize(
                 maxiter, ftol,
             )
             tried.append((rank(x), x, ok, msg))
+            # the start itself competes: with the discrete variables fixed, a constraint
+            # active to round-off (margin -1e-17) that only they move has a zero gradient,
+            # and SLSQP can then wander off the optimum while "restoring" it
+            x0 = np.clip(x0, bounds_arr[:, 0], bounds_arr[:, 1])
+            tried.append((rank(x0), x0, ok_rel, "the relaxed optimum, rounded"))
         tried.sort(key=lambda item: item[0])
         _, best_x, best_ok, msg = tried[0]
         best_msg = (
@@ -339,8 +344,12 @@ def optimise_surfaces(
     ftol: float = 1e-10,
     objective_scale: float = 1.0,
     constraint_scales: Sequence[float] | None = None,
+    bounds: Sequence[tuple[float, float]] | None = None,
 ) -> OptimumResult:
     """Optimise a :class:`SurfaceProblem` over the coded box ``[-1, 1]^k``.
+
+    ``bounds`` (coded units) replaces that box by a smaller one, e.g. the trust region
+    of a later round of sequential response-surface optimisation.
 
     The objective and each constraint are divided by a typical magnitude
     (``objective_scale``, ``constraint_scales``, e.g. their spread over the design) so
@@ -381,7 +390,7 @@ def optimise_surfaces(
     res = sqp_minimize(
         fun,
         starts,
-        [(-1.0, 1.0)] * k,
+        [(-1.0, 1.0)] * k if bounds is None else bounds,
         constraints=cons,
         grad=grad,
         constraint_grads=cgrads,

@@ -18,7 +18,15 @@
    fitted constraints by multi-start SQP (integer variables: floor/ceil neighbours of
    the relaxed optimum), and
 6. evaluates the optimum on every cycle (the confirmation run), recording predicted
-   and confirmed metrics side by side.
+   and confirmed metrics side by side;
+7. with ``optimizer.rounds > 1`` (sequential response surfaces), repeats 2-6 in a trust
+   region: round ``r`` has a new design (seed ``design.seed + r``) in ``shrink**r`` of
+   the box centred on the best feasible point simulated so far (design or confirmation
+   run; the baseline is a reference only), moved inside the box; a point simulated
+   before is not simulated again. Its surfaces are fitted (in the coded units of the
+   whole box) to every successful run inside the region, and SQP stays in the region.
+   The reported optimum is the round whose confirmation meets the constraints with the
+   best objective; every round is archived.
 
 The evaluation function is injectable: ``evaluate(params, cycle_name, vehicle) ->
 {metric: value}``. The default, :func:`simulate_metrics`, imports fchv_dae's simulator
@@ -29,6 +37,7 @@ Dask.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import math
 import pickle
@@ -45,10 +54,12 @@ import xarray as xr
 from fchv_dae.errors import StudyError
 from fchv_dae.study.archive import (
     ArchiveState,
+    RoundState,
     RunRecord,
     build_dataset,
     load_archive,
     read_records,
+    read_rounds,
     write_archive,
 )
 from fchv_dae.study.doe import PolynomialModel, generate_design, to_coded, to_natural
@@ -56,7 +67,7 @@ from fchv_dae.study.optimise import combine_surfaces, optimise_surfaces
 from fchv_dae.study.rsm import ResponseFit, fit_response
 from fchv_dae.study.spec import Study, resolve_known_paths
 
-__all__ = ["Evaluator", "run_study", "simulate_metrics", "evaluate_run"]
+__all__ = ["Evaluator", "run_study", "simulate_metrics", "evaluate_run", "trust_region"]
 
 #: ``evaluate(params, cycle_name, vehicle) -> {metric: value}``
 Evaluator = Callable[[dict[str, float], str, str], Mapping[str, float]]
@@ -363,91 +374,120 @@ def run_study(
             ) from None
 
     d = study.design
-    design = generate_design(
-        study.variables, d.method, d.model, study.n_points, d.seed, d.levels, d.starts,
-        d.replicates,
-    )
+    o = study.optimizer
+    names = study.variable_names
+    full_lo = np.array([float(v.min) for v in study.variables])
+    full_hi = np.array([float(v.max) for v in study.variables])
+    integer = np.array([bool(v.integer) for v in study.variables])
     started = _now()
     state = ArchiveState(
         study=study,
-        natural=design.natural.copy(),
-        integer=design.integer.copy(),
-        design_method=design.method,
-        log_det=design.log_det,
-        defaults={p: defaults.get(p) for p in study.variable_names},
+        natural=np.zeros((0, len(names))),
+        integer=integer,
+        design_method=d.method,
+        log_det=math.nan,
+        defaults={p: defaults.get(p) for p in names},
         created=started,
         started=started,
     )
-    prior_optimum = _resume(state, out_path, restart, retry_failed)
-
+    prior_rounds = _resume(state, out_path, restart, retry_failed)
     required = tuple(study.response_metrics)
-    point_dicts = [_as_params(study, row) for row in state.natural]
 
     def checkpoint() -> None:
         write_archive(build_dataset(state), out_path)
 
     def on_done(key: TaskKey, record: RunRecord) -> None:
-        kind, run, cycle = key
+        kind, index, cycle = key
         if kind == "design":
-            state.records[(run, cycle)] = record
+            state.records[(index, cycle)] = record
         elif kind == "baseline":
             state.baseline[cycle] = record
         else:
-            state.confirm[cycle] = record
+            state.rounds[index].confirm[cycle] = record
         checkpoint()
-
-    tasks: list[tuple[TaskKey, dict[str, float], str]] = []
-    if study.baseline:
-        for cycle in study.cycle_names:
-            if cycle not in state.baseline:
-                tasks.append((("baseline", -1, cycle), dict(study.fixed), cycle))
-    for r, point in enumerate(point_dicts):
-        for cycle in study.cycle_names:
-            if (r, cycle) not in state.records:
-                tasks.append((("design", r, cycle), {**study.fixed, **point}, cycle))
 
     with _dask_client(scheduler, client) as dask_client:
         state.backend = (
             "dask" if dask_client is not None else ("process-pool" if workers > 1 else "serial")
         )
-        checkpoint()
-        _execute(tasks, evaluate, study.vehicle, required, on_done, workers, dask_client,
-                 progress, f"{study.name}: design runs")
 
-        # ---- response surfaces
-        try:
-            state.fits = _fit_all(study, state)
-        except StudyError as exc:
-            state.fits = {}
-            state.fit_error = str(exc)
-            state.stage = "fit-failed"
-            state.finished = _now()
+        def execute(tasks: list, desc: str) -> None:
+            _execute(tasks, evaluate, study.vehicle, required, on_done, workers, dask_client,
+                     progress, f"{study.name}: {desc}")
+
+        for r in range(o.rounds):
+            if r == 0:
+                lo, hi, centre = full_lo.copy(), full_hi.copy(), None
+            else:
+                centre = _incumbent(study, state, r - 1)
+                if centre is None:
+                    break  # no complete run at all: nothing to centre on
+                lo, hi = trust_region(study, centre, o.shrink**r)
+            design = generate_design(
+                _region_variables(study, lo, hi), d.method, d.model, study.n_points,
+                d.seed + r, d.levels, d.starts, d.replicates,
+            )
+            rnd = RoundState(index=r, lo=lo, hi=hi, centre=centre, log_det=design.log_det)
+            rnd.rows = [_row_for(state, row, r) for row in design.natural]
+            if r == 0:
+                state.log_det = design.log_det
+            prior_opt, prior_confirm = prior_rounds[r] if r < len(prior_rounds) else (None, {})
+            if r < len(state.rounds):
+                state.rounds[r] = rnd
+            else:
+                state.rounds.append(rnd)
             checkpoint()
-            raise
-        state.fit_error = ""
-        state.problem = combine_surfaces(study, state.fits)
-        state.stage = "fitted"
 
-        # ---- SQP
-        state.optimum = _optimise(study, state)
-        lo = np.array([float(v.min) for v in study.variables])
-        hi = np.array([float(v.max) for v in study.variables])
-        x_nat = to_natural(state.optimum.x, lo, hi)
-        x_nat[state.integer] = np.round(x_nat[state.integer])
-        state.optimum_natural = x_nat
-        if prior_optimum is None or not np.allclose(prior_optimum, x_nat, rtol=1e-9, atol=0):
-            state.confirm = {}
-        checkpoint()
+            tasks: list[tuple[TaskKey, dict[str, float], str]] = []
+            if r == 0 and study.baseline:
+                for cycle in study.cycle_names:
+                    if cycle not in state.baseline:
+                        tasks.append((("baseline", -1, cycle), dict(study.fixed), cycle))
+            for row in rnd.rows:
+                for cycle in study.cycle_names:
+                    if (row, cycle) not in state.records:
+                        params = {**study.fixed, **_as_params(study, state.natural[row])}
+                        tasks.append((("design", row, cycle), params, cycle))
+            execute(tasks, "design runs" if o.rounds == 1 else f"round {r + 1} runs")
 
-        # ---- confirmation
-        opt_params = {**study.fixed, **_as_params(study, x_nat)}
-        confirm_tasks = [
-            (("confirm", -1, c), opt_params, c)
-            for c in study.cycle_names
-            if c not in state.confirm
-        ]
-        _execute(confirm_tasks, evaluate, study.vehicle, required, on_done, workers,
-                 dask_client, progress, f"{study.name}: confirmation")
+            # ---- response surfaces on every run inside the round's region
+            try:
+                rnd.fits = _fit_all(study, state, lo, hi, r)
+            except StudyError as exc:
+                rnd.fit_error = str(exc)
+                if r == 0:
+                    state.fits = {}
+                    state.fit_error = str(exc)
+                    state.stage = "fit-failed"
+                    state.finished = _now()
+                    checkpoint()
+                    raise
+                checkpoint()
+                break  # a later round that cannot be fitted ends the sequence
+            rnd.problem = combine_surfaces(study, rnd.fits)
+
+            # ---- SQP within the region
+            rnd.optimum = _optimise(study, state, rnd)
+            x_nat = to_natural(rnd.optimum.x, full_lo, full_hi)
+            x_nat[integer] = np.round(x_nat[integer])
+            rnd.optimum_natural = np.clip(x_nat, lo, hi)
+            if prior_opt is not None and np.allclose(prior_opt, rnd.optimum_natural,
+                                                     rtol=1e-9, atol=0):
+                rnd.confirm = dict(prior_confirm)
+            _select(state, len(state.rounds) - 1)
+            state.stage = "fitted"
+            checkpoint()
+
+            # ---- confirmation
+            opt_params = {**study.fixed, **_as_params(study, rnd.optimum_natural)}
+            execute(
+                [(("confirm", r, c), opt_params, c) for c in study.cycle_names
+                 if c not in rnd.confirm],
+                "confirmation" if o.rounds == 1 else f"round {r + 1} confirmation",
+            )
+        # archived rounds beyond the last one done now (it stopped early) are stale
+        del state.rounds[_last_done(state) + 1:]
+    _select(state, _best_round(study, state))
     state.stage = "complete"
     state.finished = _now()
     ds = build_dataset(state)
@@ -462,12 +502,158 @@ def _as_params(study: Study, row: np.ndarray) -> dict[str, float]:
     return out
 
 
+# --------------------------------------------------------------------------- rounds
+
+
+def trust_region(study: Study, centre: np.ndarray, fraction: float) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """The region of a later round: ``fraction`` of the box, centred on ``centre``.
+
+    Each variable's range is ``fraction * (max - min)`` wide and centred on ``centre``,
+    moved (not cut) to lie inside ``[min, max]``. An integer variable's region has
+    integer ends and spans at least 2 (3 values: a quadratic needs them), or 1 for a
+    linear or interaction model.
+
+    Examples
+    --------
+    >>> from fchv_dae.study.spec import Objective, CycleSpec, Variable
+    >>> s = Study("x", "v", (CycleSpec("NEDC"),), (Variable("a", 0.0, 1.0),
+    ...           Variable("n", 80, 160, integer=True)), Objective("h2_consumed_g"))
+    >>> lo, hi = trust_region(s, np.array([0.9, 117.0]), 0.5)
+    >>> lo.tolist(), hi.tolist()
+    ([0.5, 97.0], [1.0, 137.0])
+    """
+    full_lo = np.array([float(v.min) for v in study.variables])
+    full_hi = np.array([float(v.max) for v in study.variables])
+    half = 0.5 * fraction * (full_hi - full_lo)
+    lo = np.asarray(centre, dtype=float) - half
+    hi = np.asarray(centre, dtype=float) + half
+    min_span = 2.0 if study.design.model == "quadratic" else 1.0
+    for i, v in enumerate(study.variables):
+        if v.integer:
+            lo[i], hi[i] = math.floor(lo[i] + 1e-9), math.ceil(hi[i] - 1e-9)
+            while hi[i] - lo[i] < min_span:
+                lo[i], hi[i] = lo[i] - 0.5, hi[i] + 0.5
+                lo[i], hi[i] = math.floor(lo[i]), math.ceil(hi[i])
+        width = hi[i] - lo[i] if v.integer else 2.0 * half[i]
+        if width >= full_hi[i] - full_lo[i]:
+            lo[i], hi[i] = full_lo[i], full_hi[i]
+        elif lo[i] < full_lo[i]:
+            lo[i], hi[i] = full_lo[i], full_lo[i] + width
+        elif hi[i] > full_hi[i]:
+            lo[i], hi[i] = full_hi[i] - width, full_hi[i]
+    return lo, hi
+
+
+def _region_variables(study: Study, lo: np.ndarray, hi: np.ndarray) -> list:
+    out = []
+    for v, a, b in zip(study.variables, lo, hi, strict=True):
+        if v.integer:
+            a, b = int(round(a)), int(round(b))
+        out.append(dataclasses.replace(v, min=a, max=b))
+    return out
+
+
+def _row_for(state: ArchiveState, point: np.ndarray, round_index: int) -> int:
+    """Row of ``point`` in the run table: an existing row at that point, or a new one."""
+    key = _point_key(point)
+    for r in range(state.natural.shape[0]):
+        if _point_key(state.natural[r]) == key:
+            if r < len(state.run_round):
+                state.run_round[r] = min(state.run_round[r], round_index)
+            return r
+    state.natural = np.vstack([state.natural, np.asarray(point, dtype=float)[None, :]])
+    state.run_round.append(round_index)
+    return state.natural.shape[0] - 1
+
+
+def _measured(study: Study, recs: list[RunRecord | None]) -> tuple[float, float] | None:
+    """``(objective, violation)`` of a point simulated on every cycle, else ``None``."""
+    if not all(rec is not None and rec.status == "ok" for rec in recs):
+        return None
+    by_cycle = {c: rec.metrics for c, rec in zip(study.cycle_names, recs, strict=True)}
+    try:
+        value = study.objective_value(by_cycle)
+        margins = study.constraint_margins(by_cycle)
+    except KeyError:
+        return None
+    violation = float(np.max(np.maximum(-margins, 0.0), initial=0.0))
+    sense = -1.0 if study.objective.sense == "maximize" else 1.0
+    return sense * value, violation
+
+
+def _incumbent(study: Study, state: ArchiveState, upto: int) -> np.ndarray | None:
+    """Best point simulated by rounds <= ``upto``: feasible first, then the best objective.
+
+    Candidates are the design runs and the confirmation runs of the study (the baseline
+    is a reference, not a candidate). Ties go to the earlier point.
+    """
+    best: tuple[tuple[bool, float, float], np.ndarray] | None = None
+    rows = np.flatnonzero(_in_region(state, np.full(len(study.variables), -np.inf),
+                                     np.full(len(study.variables), np.inf), upto))
+    candidates: list[tuple[np.ndarray, list[RunRecord | None]]] = [
+        (state.natural[r], [state.records.get((int(r), c)) for c in study.cycle_names])
+        for r in rows
+    ]
+    for rnd in state.rounds[: upto + 1]:
+        if rnd.optimum_natural is not None:
+            candidates.append(
+                (rnd.optimum_natural, [rnd.confirm.get(c) for c in study.cycle_names])
+            )
+    for point, recs in candidates:
+        measured = _measured(study, recs)
+        if measured is None:
+            continue
+        value, violation = measured
+        rank = (violation > 0, violation, value)
+        if best is None or rank < best[0]:
+            best = (rank, np.asarray(point, dtype=float))
+    return None if best is None else best[1].copy()
+
+
+def _best_round(study: Study, state: ArchiveState) -> int:
+    """The round whose confirmed optimum is reported: feasible, then best objective."""
+    best, best_rank = -1, None
+    for rnd in state.rounds:
+        if rnd.optimum is None:
+            continue
+        measured = _measured(study, [rnd.confirm.get(c) for c in study.cycle_names])
+        rank = (True, 0.0, math.inf) if measured is None else (
+            measured[1] > 0, measured[1], measured[0]
+        )
+        if best_rank is None or rank < best_rank:
+            best, best_rank = rnd.index, rank
+    return best
+
+
+def _last_done(state: ArchiveState) -> int:
+    done = [r.index for r in state.rounds if r.rows]
+    return max(done) if done else -1
+
+
+def _select(state: ArchiveState, index: int) -> None:
+    """Make round ``index`` the reported one (top-level fits, optimum, confirmation)."""
+    state.selected_round = index
+    if index < 0:
+        return
+    rnd = state.rounds[index]
+    state.fits, state.fit_error = rnd.fits, ""
+    state.problem, state.optimum = rnd.problem, rnd.optimum
+    state.optimum_natural, state.confirm = rnd.optimum_natural, rnd.confirm
+
+
 def _resume(
     state: ArchiveState, out_path: Path, restart: bool, retry_failed: bool = False
-) -> np.ndarray | None:
-    """Merge the finished runs of an existing archive into ``state``."""
+) -> list[tuple[np.ndarray | None, dict[str, RunRecord]]]:
+    """Load the finished runs of an existing archive into ``state``.
+
+    Every archived run row is kept (with its records unless it failed and
+    ``retry_failed``); the rounds' designs then find them by their point. Returns, per
+    archived round, its optimum and confirmation runs (reused when the recomputed
+    optimum is the same point).
+    """
     if restart or not out_path.exists():
-        return None
+        return []
     study = state.study
     try:
         old = load_archive(out_path)
@@ -480,40 +666,28 @@ def _resume(
             f"({_changed_tables(old_json, study)} changed); pass restart=True (fchv study "
             f"run --restart) to discard it, or choose another output path"
         )
-    points, records, baseline, confirm, optimum = read_records(old)
+    points, records, baseline, _, _ = read_records(old)
+    run_round, rounds = read_rounds(old)
     state.created = str(old.attrs.get("created") or state.created)
     names = study.variable_names
-    pool: dict[tuple[tuple[float, ...], str], list[RunRecord]] = {}
-    for (r, cycle), rec in records.items():
+    state.natural = np.array([[p[n] for n in names] for p in points], dtype=float).reshape(
+        len(points), len(names)
+    )
+    state.run_round = list(run_round)
+    for key, rec in records.items():
         if retry_failed and rec.status == "failed":
             continue
-        key = (_point_key(points[r][n] for n in names), cycle)
-        pool.setdefault(key, []).append(rec)
-    for r, row in enumerate(state.natural):
-        pk = _point_key(row)
-        for cycle in study.cycle_names:
-            bucket = pool.get((pk, cycle))
-            if bucket:
-                state.records[(r, cycle)] = bucket.pop(0)
-    # finished runs at points the design no longer has: keep them as extra rows
-    extra_rows: list[tuple[tuple[float, ...], dict[str, RunRecord]]] = []
-    for (pk, cycle), bucket in pool.items():
-        for rec in bucket:
-            row = next((recs for key, recs in extra_rows if key == pk and cycle not in recs),
-                       None)
-            if row is None:
-                row = {}
-                extra_rows.append((pk, row))
-            row[cycle] = rec
-    for pk, recs in extra_rows:
-        r = state.natural.shape[0]
-        state.natural = np.vstack([state.natural, np.array(pk, dtype=float)[None, :]])
-        for cycle, rec in recs.items():
-            state.records[(r, cycle)] = rec
+        state.records[key] = rec
     keep = (lambda rec: rec.status == "ok") if retry_failed else (lambda rec: True)
     state.baseline.update({c: rec for c, rec in baseline.items() if keep(rec)})
-    state.confirm.update({c: rec for c, rec in confirm.items() if keep(rec)})
-    return optimum
+    prior = []
+    for r, (x, recs, lo, hi) in enumerate(rounds):
+        recs = {c: rec for c, rec in recs.items() if keep(rec)}
+        prior.append((x, recs))
+        # kept (and written by every checkpoint) until the round is done again
+        state.rounds.append(RoundState(index=r, lo=lo, hi=hi, optimum_natural=x,
+                                       confirm=dict(recs)))
+    return prior
 
 
 def _changed_tables(old_json: Any, study: Study) -> str:
@@ -528,20 +702,50 @@ def _changed_tables(old_json: Any, study: Study) -> str:
     return ", ".join(f"[{k}]" for k in changed) or "its text"
 
 
-def _fit_all(study: Study, state: ArchiveState) -> dict[tuple[str, str], ResponseFit]:
-    lo = np.array([float(v.min) for v in study.variables])
-    hi = np.array([float(v.max) for v in study.variables])
-    coded = to_coded(state.natural, lo, hi)
+def _in_region(
+    state: ArchiveState, lo: np.ndarray, hi: np.ndarray, upto: int | None = None
+) -> np.ndarray:
+    """Rows whose point lies in ``[lo, hi]`` (to round-off), added by rounds <= ``upto``.
+
+    (A resumed study holds later rounds' rows already; round ``r`` must not see them, or
+    it would not be the same round as in the run that was interrupted.)
+    """
+    tol = 1e-9 * np.maximum(np.abs(hi - lo), 1e-300)
+    nat = state.natural
+    inside = np.all((nat >= lo - tol) & (nat <= hi + tol), axis=1)
+    if upto is not None:
+        rounds = np.zeros(nat.shape[0], dtype=int)
+        rounds[: len(state.run_round)] = state.run_round[: nat.shape[0]]
+        inside &= rounds <= upto
+    return inside
+
+
+def _fit_all(
+    study: Study, state: ArchiveState, lo: np.ndarray | None = None,
+    hi: np.ndarray | None = None, upto: int | None = None,
+) -> dict[tuple[str, str], ResponseFit]:
+    """Fit every response on the successful runs inside ``[lo, hi]`` (default: all) that
+    rounds up to ``upto`` added.
+
+    The fits are in coded units of the study's whole box, whatever the region (a
+    quadratic stays a quadratic under the affine change of units).
+    """
+    full_lo = np.array([float(v.min) for v in study.variables])
+    full_hi = np.array([float(v.max) for v in study.variables])
+    coded = to_coded(state.natural, full_lo, full_hi)
+    inside = (
+        np.ones(state.natural.shape[0], dtype=bool) if lo is None or hi is None
+        else _in_region(state, lo, hi, upto)
+    )
     model = PolynomialModel(study.design.model, study.variable_names)
-    n = state.natural.shape[0]
     fits: dict[tuple[str, str], ResponseFit] = {}
     for metric in study.response_metrics:
         for cycle in study.cycle_names:
             rows, ys = [], []
-            for r in range(n):
-                rec = state.records.get((r, cycle))
+            for r in np.flatnonzero(inside):
+                rec = state.records.get((int(r), cycle))
                 if rec is not None and rec.status == "ok" and metric in rec.metrics:
-                    rows.append(r)
+                    rows.append(int(r))
                     ys.append(rec.metrics[metric])
             if not rows:
                 raise StudyError(
@@ -554,16 +758,17 @@ def _fit_all(study: Study, state: ArchiveState) -> dict[tuple[str, str], Respons
     return fits
 
 
-def _optimise(study: Study, state: ArchiveState):  # -> OptimumResult
-    lo = np.array([float(v.min) for v in study.variables])
-    hi = np.array([float(v.max) for v in study.variables])
-    coded = to_coded(state.natural, lo, hi)
+def _optimise(study: Study, state: ArchiveState, rnd: RoundState):  # -> OptimumResult
+    full_lo = np.array([float(v.min) for v in study.variables])
+    full_hi = np.array([float(v.max) for v in study.variables])
+    coded = to_coded(state.natural, full_lo, full_hi)
+    inside = _in_region(state, rnd.lo, rnd.hi, rnd.index)
     n = coded.shape[0]
     n_con = len(study.constraints)
     objective = np.full(n, np.nan)
     margins = np.full((n, n_con * len(study.cycles)), np.nan)
-    for r in range(n):
-        recs = [state.records.get((r, c)) for c in study.cycle_names]
+    for r in np.flatnonzero(inside):
+        recs = [state.records.get((int(r), c)) for c in study.cycle_names]
         if all(rec is not None and rec.status == "ok" for rec in recs):
             by_cycle = {c: rec.metrics for c, rec in zip(study.cycle_names, recs, strict=True)}
             try:
@@ -572,6 +777,8 @@ def _optimise(study: Study, state: ArchiveState):  # -> OptimumResult
             except KeyError:
                 continue
     complete = np.isfinite(objective)
+    bounds_coded = np.column_stack([to_coded(rnd.lo, full_lo, full_hi),
+                                    to_coded(rnd.hi, full_lo, full_hi)])
     if complete.any():
         sense = -1.0 if study.objective.sense == "maximize" else 1.0
         violation = np.where(complete, np.nanmax(np.maximum(-margins, 0.0), axis=1,
@@ -586,21 +793,22 @@ def _optimise(study: Study, state: ArchiveState):  # -> OptimumResult
             float(np.nanstd(margins[complete, j])) or 1.0 for j in range(margins.shape[1])
         ]
     else:
-        starts = np.zeros((1, len(study.variables)))
+        starts = bounds_coded.mean(axis=1)[None, :]
         obj_scale, con_scales = 1.0, [1.0] * margins.shape[1]
     discrete = [
-        to_coded(np.arange(int(v.min), int(v.max) + 1, dtype=float), v.min, v.max)
+        to_coded(np.arange(int(round(a)), int(round(b)) + 1, dtype=float), v.min, v.max)
         if v.integer
         else None
-        for v in study.variables
+        for v, a, b in zip(study.variables, rnd.lo, rnd.hi, strict=True)
     ]
-    assert state.problem is not None
+    assert rnd.problem is not None
     return optimise_surfaces(
-        state.problem,
+        rnd.problem,
         starts,
         discrete=discrete,
         maxiter=study.optimizer.maxiter,
         ftol=study.optimizer.ftol,
         objective_scale=obj_scale,
         constraint_scales=con_scales,
+        bounds=[tuple(b) for b in bounds_coded],
     )

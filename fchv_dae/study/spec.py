@@ -111,7 +111,7 @@ _VARIABLE_KEYS = ("min", "max", "integer", "levels")
 _OBJECTIVE_KEYS = ("minimize", "maximize")
 _CONSTRAINT_KEYS = ("expr", "name")
 _DESIGN_KEYS = ("method", "model", "points", "seed", "levels", "starts", "replicates")
-_OPTIMIZER_KEYS = ("method", "starts", "maxiter", "ftol")
+_OPTIMIZER_KEYS = ("method", "starts", "maxiter", "ftol", "rounds", "shrink")
 
 
 # --------------------------------------------------------------------------- expressions
@@ -434,12 +434,23 @@ class OptimizerSpec:
         Iteration limit of each SQP run.
     ftol : float
         SLSQP convergence tolerance on the (scaled) objective.
+    rounds : int
+        Rounds of sequential response-surface optimisation (default 1: one design over
+        the whole box). Round ``r > 0`` is a new design of the same size in a trust
+        region centred on the best feasible point simulated so far (design or
+        confirmation run), ``shrink**r`` times the box in every variable (moved inside
+        the box where it would stick out); its surfaces are fitted to every run inside
+        that region, followed by SQP within it and a confirmation run.
+    shrink : float
+        Trust-region size factor per round, ``0 < shrink < 1`` (default 0.5).
     """
 
     method: str = "sqp"
     starts: int = 5
     maxiter: int = 200
     ftol: float = 1e-10
+    rounds: int = 1
+    shrink: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -733,6 +744,17 @@ class Study:
                 raise StudyError(f"optimizer.{key}: must be an integer >= 1, got {value!r}")
         if isinstance(o.ftol, bool) or not isinstance(o.ftol, int | float) or not o.ftol > 0:
             raise StudyError(f"optimizer.ftol: must be a number > 0, got {o.ftol!r}")
+        if isinstance(o.rounds, bool) or not isinstance(o.rounds, int) or o.rounds < 1:
+            raise StudyError(f"optimizer.rounds: must be an integer >= 1, got {o.rounds!r}")
+        if (
+            isinstance(o.shrink, bool)
+            or not isinstance(o.shrink, int | float)
+            or not 0.0 < o.shrink < 1.0
+        ):
+            raise StudyError(
+                f"optimizer.shrink: must be a number between 0 and 1 (the trust region's "
+                f"size per round, e.g. 0.5), got {o.shrink!r}"
+            )
 
     def check(
         self,
@@ -960,6 +982,8 @@ class Study:
         o = self.optimizer
         out["optimizer"] = {"method": o.method, "starts": o.starts, "maxiter": o.maxiter,
                             "ftol": o.ftol}
+        if o.rounds != 1 or o.shrink != 0.5:  # (absent: archives of one-round studies resume)
+            out["optimizer"].update(rounds=o.rounds, shrink=float(o.shrink))
         return out
 
     def to_json(self) -> str:
