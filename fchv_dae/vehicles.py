@@ -47,14 +47,30 @@ class FCHV(System):
 
     def parameter_table(self) -> list[dict]:
         """Every parameter: path, default, unit, description, bounds."""
+        bound = {t: e for c in self.walk() for t, e in c._bindings}
         rows = []
         for comp in self.walk():
             for name, d in comp.declarations().items():
                 if getattr(d, "kind", "") == "parameter":
-                    rows.append({"path": f"{comp.path}.{name}" if comp.path else name,
-                                 "default": float(comp.value(name)), "unit": d.unit,
-                                 "description": d.description, "bounds": d.bounds})
+                    path = f"{comp.path}.{name}" if comp.path else name
+                    row = {"path": path, "default": float(comp.value(name)), "unit": d.unit,
+                           "description": d.description, "bounds": d.bounds,
+                           "derived": ""}
+                    if path in bound:
+                        e = bound[path]
+                        row["derived"] = sp.sstr(e)
+                        row["default"] = float(e.xreplace(
+                            {s: self._default_of(s.name) for s in e.free_symbols}))
+                        row["description"] += f" [derived: = {sp.sstr(e)}]"
+                    rows.append(row)
         return rows
+
+    def _default_of(self, path: str) -> float:
+        comp = self
+        *parts, leaf = path.split(".")
+        for part in parts:
+            comp = comp.children[part]
+        return float(comp.value(leaf))
 
 
 def resolve_path(path: str) -> str:
@@ -114,6 +130,14 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
     c(v.hcu.brake_out, v.wheel_f.brake, v.wheel_r.brake)
     c(v.hcu.p_fc_ref_out, v.fc_conv.p_ref)
     c(v.hcu.motor_enable_out, v.motor.enable)
+    # the driver's and the HCU's copies of vehicle data follow the vehicle
+    # (exact relations: the same formulas gave their documented defaults)
+    b = v.bind
+    b(v.driver.m_est, v.body.mass + (v.wheel_f.Iw + v.wheel_r.Iw) / v.wheel_f.re ** 2)
+    b(v.driver.c_aero_est, v.body.cd * v.body.area * v.body.rho / 2)
+    b(v.driver.f_roll_est, v.body.crr * v.body.mass * v.body.g)
+    b(v.hcu.wheel_radius, v.wheel_f.re)
+    b(v.hcu.brake_torque_max, v.driver.f_brake_max * v.wheel_f.re)
     return v
 
 

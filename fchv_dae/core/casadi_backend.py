@@ -219,6 +219,17 @@ class CompiledModel:
         outs = [x] + [env[sp.Symbol(n)] for n in fs.algebraics] + [tr(fs.aliases[n])
                                                                    for n in alias_names]
         self.out_fun = ca.Function("outputs", args, [ca.vertcat(*[ca.vec(o) for o in outs])])
+        # derived parameters (bind()): values from the free parameters
+        self.derived_names = list(fs.derived)
+        dsub = {sp.Symbol(k): v for k, v in fs.derived.items()}
+        resolved = []
+        for n in self.derived_names:
+            e = dsub[sp.Symbol(n)]
+            while e.free_symbols & set(dsub):
+                e = e.xreplace(dsub)
+            resolved.append(tr(e))
+        self.derived_fun = ca.Function("derived", [p], [ca.vertcat(*resolved)
+                                                        if resolved else ca.SX(0, 1)])
         # start values of states (expressions of parameters)
         self.start_fun = ca.Function("start", [p], [ca.vertcat(
             *[tr(fs.start[n]) for n in self.x_names])])
@@ -233,6 +244,11 @@ class CompiledModel:
         """
         vals = dict(self.flat.parameters)
         for k, v in (params or {}).items():
+            if k in self.flat.derived:
+                expr = self.flat.derived[k]
+                src = ", ".join(sorted(s.name for s in expr.free_symbols))
+                raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
+                                     f"set {src} instead")
             if k not in vals:
                 import difflib
 
@@ -246,8 +262,18 @@ class CompiledModel:
             if not math.isfinite(fv):
                 raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
             vals[k] = fv
+        if self.derived_names:
+            dv = np.array(self.derived_fun([vals[n] for n in self.p_names])).ravel()
+            derived = dict(zip(self.derived_names, map(float, dv), strict=True))
+            for k, fv in derived.items():
+                if not math.isfinite(fv):
+                    raise ParameterError(f"derived parameter {k!r} = "
+                                         f"{sp.sstr(self.flat.derived[k])} evaluates to {fv}")
+            vals.update(derived)
         if check_bounds:
             self.check_bounds({k: vals[k] for k in (params or {})})
+            if params:
+                self.check_bounds({k: vals[k] for k in self.derived_names})
         return vals
 
     def check_bounds(self, values: dict) -> None:
@@ -256,8 +282,10 @@ class CompiledModel:
             info = self.flat.info[k]
             lo, hi = info.bounds
             if (lo is not None and fv < lo) or (hi is not None and fv > hi):
+                how = (f" (derived: {k} = {sp.sstr(self.flat.derived[k])})"
+                       if k in self.flat.derived else "")
                 raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
-                                     f"[{lo}, {hi}] ({info.unit})")
+                                     f"[{lo}, {hi}] ({info.unit}){how}")
 
     def parameter_vector(self, params: dict | None) -> np.ndarray:
         """Parameter values in the order of ``p_names`` (see :meth:`parameter_values`)."""

@@ -46,6 +46,7 @@ class Component:
         object.__setattr__(self, "_connections", [])
         object.__setattr__(self, "_values", {})
         object.__setattr__(self, "_tables", {})
+        object.__setattr__(self, "_bindings", [])
         decls = self.declarations()
         for key, val in values.items():
             if key not in decls or isinstance(decls[key], Port):
@@ -141,6 +142,20 @@ class Component:
         if not isinstance(d, Input):
             raise ParameterError(f"{type(self).__name__} has no input {name!r}")
         self._tables[name] = (t, y)
+
+    def bind(self, target: sp.Symbol, expr) -> None:
+        """Define the parameter ``target`` from other parameters: ``target = expr``.
+
+        A bound (derived) parameter follows its sources: with
+        ``veh.bind(veh.driver.m_est, veh.body.mass + 2 * veh.wheel_f.Iw / veh.wheel_f.re**2)``
+        a user who changes ``body.mass`` changes the driver's estimate too.
+        Setting a bound parameter directly is an error that names its sources.
+        Call it on the top-level system once its components are added (the
+        symbols carry their full paths).
+        """
+        if not isinstance(target, sp.Symbol):
+            raise ModelError(f"bind(): the target must be a parameter symbol, got {target!r}")
+        self._bindings.append((target.name, sp.sympify(expr)))
 
     # -------------------------------------------------------------- behaviour
     def equations(self) -> list[sp.Eq]:

@@ -18,6 +18,7 @@ checks of :mod:`fchv_dae.core.structure`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,47 @@ from .events import Assign, When
 from .symbols import Discrete, Input, Parameter, Variable, der
 
 
+def _bindings(comps, params: dict, info: dict):
+    """Collect ``bind()`` definitions; turn their targets into derived quantities.
+
+    Returns ``({name: expression as declared}, {symbol: expression in free
+    parameters only})`` and removes the targets from ``params``.
+    """
+    derived: dict[str, sp.Basic] = {}
+    for comp in comps:
+        for tname, expr in comp._bindings:
+            where = f"bind({tname} = {expr})"
+            if tname in derived:
+                raise ModelError(f"{where}: {tname} is already bound to {derived[tname]}")
+            if tname not in params:
+                raise ModelError(f"{where}: {tname} is not a parameter of the model")
+            bad = sorted(s.name for s in expr.free_symbols if s.name not in params)
+            if bad:
+                raise ModelError(f"{where}: {', '.join(bad)} are not parameters; a parameter "
+                                 "can only be defined from other parameters")
+            derived[tname] = expr
+    sub = {sp.Symbol(k): v for k, v in derived.items()}
+    for _ in range(len(sub) + 1):
+        new = {k: v.xreplace(sub) for k, v in sub.items()}
+        if new == sub:
+            break
+        sub = new
+    cyc = sorted(k.name for k, v in sub.items() if v.free_symbols & set(sub))
+    if cyc:
+        raise ModelError(f"cyclic parameter bindings among {', '.join(cyc)}")
+    for k in derived:
+        del params[k]
+    values = {sp.Symbol(k): v for k, v in params.items()}
+    for k, v in derived.items():
+        val = float(sub[sp.Symbol(k)].xreplace(values))
+        if not math.isfinite(val):
+            raise ParameterError(f"derived parameter {k} = {v} evaluates to {val}")
+        info[k].kind = "derived"
+        info[k].default = val
+        info[k].description += f" [derived: = {sp.sstr(v)}]"
+    return derived, sub
+
+
 def der_symbol(name: str) -> sp.Symbol:
     """Symbol standing for the time derivative of the variable ``name``."""
     return sp.Symbol(f"der({name})")
@@ -40,7 +82,7 @@ class VarInfo:
     """Metadata of one flattened quantity."""
 
     name: str
-    kind: str  # state | algebraic | alias | parameter | discrete | input
+    kind: str  # state | algebraic | alias | parameter | derived | discrete | input
     unit: str = "1"
     description: str = ""
     default: object = None
@@ -92,6 +134,8 @@ class FlatSystem:
     connection_sets: list[list[str]]
     component_paths: list[str]
     redundant: list[FlatEquation] = field(default_factory=list)
+    #: parameters defined from others by ``bind()``: name -> expression as declared
+    derived: dict[str, sp.Basic] = field(default_factory=dict)
     structure: object = None
 
     # convenience -------------------------------------------------------
@@ -101,13 +145,15 @@ class FlatSystem:
         return [f"der({s})" for s in self.states] + list(self.algebraics)
 
     def counts(self) -> dict[str, int]:
-        """Numbers of states, algebraics, parameters, discretes, inputs, guards."""
+        """Numbers of states, algebraics, aliases, equations, free and derived
+        parameters, discretes, inputs, guards."""
         return {
             "states": len(self.states),
             "algebraics": len(self.algebraics),
             "aliases": len(self.aliases),
             "equations": len(self.equations),
             "parameters": len(self.parameters),
+            "derived": len(self.derived),
             "discretes": len(self.discretes),
             "inputs": len(self.inputs),
             "guards": len(self.events),
@@ -256,6 +302,8 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
                                           cpath or system.name))
         for ev in comp.events():
             (events if isinstance(ev, When) else assigns).append(ev)
+
+    derived, derived_sub = _bindings(comps, params, info)
 
     # connection sets -------------------------------------------------
     parent: dict[str, str] = {p: p for p in connectors}
@@ -410,6 +458,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
 
     aliases = {str(k): v for k, v in _alias_map(uf, const_of).items()}
     rep = {sp.Symbol(k): v for k, v in aliases.items()}
+    rep.update(derived_sub)  # the solver sees derived parameters as their expressions
     # states are never aliased away: they win every alias class they are in
 
     def sub(e):
@@ -422,7 +471,8 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
     events = [When(e.name, sub(e.guard), e.direction,
                    {k: sub(v) for k, v in e.actions.items()},
                    {k: sub(v) for k, v in e.reinit.items()},
-                   e.condition, e.terminal) for e in events]
+                   e.condition if e.condition is None else sub(e.condition), e.terminal)
+              for e in events]
     assigns = [Assign(a.target, sub(a.expr), a.name) for a in assigns]
 
     states = [n for n in state_names if n not in aliases]
@@ -436,13 +486,15 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
         val, cpath = raw if isinstance(raw, tuple) else (raw, "")
         if isinstance(val, str):
             pname = f"{cpath}.{val}" if cpath else val
-            if pname not in params:
+            if pname not in params and pname not in derived:
                 raise ModelError(f"start value of {n} refers to unknown parameter {pname}")
             start[n] = sp.Symbol(pname)
         elif isinstance(val, sp.Basic):
             start[n] = val
         else:
             start[n] = sp.Float(float(val if val is not None else 0.0))
+        if derived_sub:
+            start[n] = start[n].xreplace(derived_sub)
         if start[n].is_number:
             guess[n] = float(start[n])
         elif start[n].free_symbols <= {sp.Symbol(k) for k in params}:
@@ -456,7 +508,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
         parameters=params, discretes=discretes, inputs=inputs, aliases=aliases, info=info,
         events=events, assigns=assigns, start=start, guess=guess,
         connection_sets=conn_sets, component_paths=[c.path for c in comps],
-        redundant=redundant,
+        redundant=redundant, derived=derived,
     )
     from .structure import analyse
 

@@ -83,8 +83,7 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
         "solver": "CasADi IDAS with located zero-crossing events",
         "solver_options": options.to_json(),
         "casadi_version": _casadi_version(),
-        "parameters": json.dumps(dict(zip(model.p_names, map(float, p), strict=True)),
-                                 sort_keys=True),
+        "parameters": json.dumps(_all_parameters(model, p), sort_keys=True),
         "n_events": ne,
         "n_states": len(model.x_names),
         "n_algebraics": len(model.z_names),
@@ -115,3 +114,12 @@ def save_netcdf(ds: xr.Dataset, path) -> None:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def _all_parameters(model, p) -> dict[str, float]:
+    """Every parameter value of a run, derived ones (``bind()``) included."""
+    out = dict(zip(model.p_names, map(float, p), strict=True))
+    if getattr(model, "derived_names", None):
+        dv = np.asarray(model.derived_fun(p)).ravel()
+        out.update(zip(model.derived_names, map(float, dv), strict=True))
+    return out

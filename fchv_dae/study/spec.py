@@ -1048,7 +1048,9 @@ def resolve_known_paths(
                 f"study.vehicle: {vehicle!r} is not a known vehicle ({exc}); use for example "
                 f"vehicle = \"paper_fchv\""
             ) from None
-        return {row["path"]: row.get("default") for row in model.parameter_table()}
+        # derived parameters (bind()) follow their sources and cannot be set
+        return {row["path"]: row.get("default") for row in model.parameter_table()
+                if not row.get("derived")}
     if isinstance(known_paths, Mapping):
         return dict(known_paths)
     if callable(known_paths):

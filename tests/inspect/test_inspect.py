@@ -21,7 +21,7 @@ from fchv_dae.inspect import Report, path_latex
 # regression reference: a change of the model that alters them must update them
 # on purpose (and the CHANGELOG).
 PAPER_COUNTS = {"states": 22, "algebraics": 65, "aliases": 89, "equations": 87,
-                "parameters": 106, "discretes": 9, "inputs": 2, "guards": 18}
+                "parameters": 101, "derived": 5, "discretes": 9, "inputs": 2, "guards": 18}
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,7 @@
 """The paper's FCHV on drive cycles: acceptance of the vehicle issue."""
 
+import json
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -123,6 +125,20 @@ def test_vehicle_mass_synonym(veh):
     light = _ece(veh, **{"vehicle.mass": 600.0})
     heavy = _ece(veh, **{"vehicle.mass": 900.0})
     assert heavy["h2_consumed_g"] > light["h2_consumed_g"]
+    # the driver's estimates follow the vehicle (derived parameters)
+    p = json.loads(heavy["parameters"])
+    assert p["driver.m_est"] == pytest.approx(900.0 + 2 * 0.5 / 0.3 ** 2)
+    assert p["driver.f_roll_est"] == pytest.approx(0.009 * 900.0 * 9.81)
+    # and so the trace is followed as well as at the paper's mass
+    assert heavy["trace_rmse_kmh"] < 0.05
+
+
+def test_derived_parameters_cannot_be_set(veh):
+    with pytest.raises(ParameterError, match="hcu.wheel_radius.*derived.*wheel_f.re"):
+        _ece(veh, **{"hcu.wheel_radius": 0.35})
+    rows = {r["path"]: r for r in veh.parameter_table()}
+    assert rows["hcu.brake_torque_max"]["derived"] == "driver.f_brake_max*wheel_f.re"
+    assert rows["hcu.brake_torque_max"]["default"] == pytest.approx(1650.0)
 
 
 @pytest.mark.parametrize("name", ["EUDC", "UDDS", "HWFET", pytest.param(

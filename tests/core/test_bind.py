@@ -1,0 +1,69 @@
+"""Derived parameters: System.bind(target, expression of other parameters)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
+from fchv_dae.core import System, compile_model, flatten
+from fchv_dae.errors import ModelError, ParameterError
+
+
+def rc(bind=True):
+    s = System("rc", src=ConstantVoltage(V=10.0), r=Resistor(R=100.0),
+               c=Capacitor(C=1e-3, v0=0.0), gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.c.n, s.src.n, s.gnd.p)
+    if bind:
+        # time constant fixed at R*C = 0.1 s whatever R: C = 0.1 s / R
+        s.bind(s.c.C, 0.1 / s.r.R)
+    return s
+
+
+def test_bound_parameter_follows_its_source():
+    m = compile_model(rc())
+    t = np.linspace(0.0, 0.3, 31)
+    for R in (50.0, 400.0):
+        ds = m.simulate(t, params={"r.R": R})
+        # v_c = V (1 - exp(-t / RC)) with RC = 0.1 s for every R
+        np.testing.assert_allclose(ds["c.v"].values, 10.0 * (1 - np.exp(-t / 0.1)),
+                                   atol=1e-6)
+        assert json.loads(ds.attrs["parameters"])["c.C"] == pytest.approx(0.1 / R)
+
+
+def test_bound_parameter_is_not_free():
+    flat = flatten(rc())
+    assert "c.C" not in flat.parameters and "c.C" in flat.derived
+    assert flat.info["c.C"].kind == "derived"
+    assert flat.info["c.C"].default == pytest.approx(1e-3)
+    assert flat.counts()["derived"] == 1
+    m = compile_model(rc())
+    with pytest.raises(ParameterError, match=r"'c.C' is derived .*set r.R instead"):
+        m.simulate(np.linspace(0, 1, 3), params={"c.C": 2e-3})
+
+
+def test_bound_parameter_bounds_are_checked():
+    s = rc(bind=False)
+    s.bind(s.c.C, s.r.R * 1e-5 - 1e-3)  # negative for R < 100
+    with pytest.raises(ParameterError, match=r"c.C.*outside its bounds.*derived"):
+        compile_model(s).simulate(np.linspace(0, 1, 3), params={"r.R": 50.0})
+
+
+def test_bad_bindings_are_model_errors():
+    s = rc(bind=False)
+    s.bind(s.c.C, s.r.i)  # a variable, not a parameter
+    with pytest.raises(ModelError, match="r.i are not parameters"):
+        flatten(s)
+    s = rc(bind=False)
+    s.bind(s.c.C, 1e-5 * s.r.R)
+    s.bind(s.r.R, 1e5 * s.c.C)
+    with pytest.raises(ModelError, match="cyclic parameter bindings"):
+        flatten(s)
+    s = rc(bind=False)
+    s.bind(s.c.v, 1.0)
+    with pytest.raises(ModelError, match="c.v is not a parameter"):
+        flatten(s)
+    with pytest.raises(ModelError, match="parameter symbol"):
+        s.bind(2.0, 1.0)
