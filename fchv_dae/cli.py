@@ -47,10 +47,23 @@ def _cycle(arg):
 def cmd_simulate(a):
     from . import simulate, vehicles
     from .core import save_netcdf
+    from .errors import SimulationError
 
     veh = vehicles.get(a.vehicle)
     cyc = _cycle(a.cycle)
-    ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
+    try:
+        ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
+    except SimulationError as exc:
+        partial = getattr(exc, "partial", None)
+        if a.out and partial is not None and partial.sizes.get("time", 0):
+            import os
+
+            root, ext = os.path.splitext(a.out)
+            keep = f"{root}.partial{ext or '.nc'}"
+            save_netcdf(partial, keep)
+            print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
+                  f"there is in {keep}", file=sys.stderr)
+        raise
     print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]

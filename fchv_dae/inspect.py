@@ -226,7 +226,9 @@ class Report:
         ax.set_title(f"{self.flat.name}: incidence in BLT order ({m.shape[0]} equations)")
         ax.set_xlabel("unknowns (matched order)")
         ax.set_ylabel("equations (BLT order)")
-        fig.savefig(path, dpi=100)
+        from .plot import save_figure
+
+        save_figure(fig, path, dpi=100)
         plt.close(fig)
 
 

@@ -46,9 +46,20 @@ def plot_simulation(ds, path) -> None:
                  f"{a.get('h2_g_per_100km', np.nan):.1f} g H2/100 km, "
                  f"SOC {a.get('soc_initial', np.nan):.3f} -> {a.get('soc_final', np.nan):.3f}")
     fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+    plt.close(fig)
+
+
+def save_figure(fig, path, **kwargs) -> None:
+    """``fig.savefig`` through a temporary file in the same folder, then a rename:
+    an interrupted write never leaves a truncated image under ``path``."""
     path = os.fspath(path)
     root, ext = os.path.splitext(path)
     tmp = f"{root}.tmp{ext or '.png'}"
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp, **kwargs)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise

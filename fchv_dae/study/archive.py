@@ -1233,5 +1233,7 @@ def plot_study(ds: xr.Dataset, path: str | Path) -> Path:
     fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    from ..plot import save_figure
+
+    save_figure(fig, path, dpi=110)
     return path
