@@ -130,6 +130,8 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
     c(v.hcu.brake_out, v.wheel_f.brake, v.wheel_r.brake)
     c(v.hcu.p_fc_ref_out, v.fc_conv.p_ref)
     c(v.hcu.motor_enable_out, v.motor.enable)
+    c(v.battery.p_dis_max_out, v.hcu.p_batt_avail)
+    c(v.hcu.p_dc_max_out, v.motor.p_dc_max)
     # the driver's and the HCU's copies of vehicle data follow the vehicle
     # (exact relations: the same formulas gave their documented defaults)
     b = v.bind
@@ -138,6 +140,7 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
     b(v.driver.f_roll_est, v.body.crr * v.body.mass * v.body.g)
     b(v.hcu.wheel_radius, v.wheel_f.re)
     b(v.hcu.brake_torque_max, v.driver.f_brake_max * v.wheel_f.re)
+    b(v.hcu.eta_batt_path, v.batt_conv.eta)
     return v
 
 

@@ -11,15 +11,24 @@ Equations::
     E        = E0 - K Q/(Q - it) + A exp(-B it)
     V_batt   = E - R i
     SOC      = 1 - it/Q                 (fraction; the paper plots 100*SOC in %)
+    P_dis    = max(v_min (E - v_min)/R, 0)   discharge power capability (output)
+
+``P_dis`` is the power the pack delivers with its terminal voltage held at the
+cut-off ``v_min`` (the HPPC definition of discharge power capability). The
+terminal power ``V i = (E - R i) i`` has a fold at the matched load
+``E^2/(4R)`` (``i = E/(2R)``, ``V = E/2``): beyond it the battery equations have
+no solution. With ``v_min > E/2`` the capability stays below the fold, so a
+controller that keeps the battery power under ``P_dis`` keeps a root.
 
 A terminal event stops the simulation with
 :class:`~fchv_dae.errors.TerminalEventError` when SOC falls to ``soc_min``
 (before ``Q - it`` reaches zero and ``E`` becomes singular).
 
-Connectors: p, n (Pin; discharge current flows out of p). States: it [A*h],
+Connectors: p, n (Pin; discharge current flows out of p), soc_out, p_dis_max_out
+(RealSignal outputs). States: it [A*h],
 e_chem [J] (open-circuit energy delivered, integral of E*i), e_loss [J]
 (R*i^2). Parameters: E0 [V], R [ohm], K [V], A [V], B [1/(A*h)], Q_rated
-[A*h], q_factor [-], soc0 [-], soc_min [-].
+[A*h], q_factor [-], soc0 [-], soc_min [-], v_min [V].
 """
 
 from __future__ import annotations
@@ -35,9 +44,10 @@ class Battery(Component):
     p = Port(Pin, "positive terminal")
     n = Port(Pin, "negative terminal")
     soc_out = Port(RealSignal, "state of charge [-]")
+    p_dis_max_out = Port(RealSignal, "discharge power capability at v_min [W]")
 
     E0 = Parameter(214.023, "V", "battery constant voltage (paper Fig. 4)")
-    R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=(0.0, None))
+    R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=POSITIVE)
     K = Parameter(3.125, "V", "polarisation voltage (paper Fig. 4)", bounds=(0.0, None))
     A = Parameter(24.0, "V", "exponential zone amplitude (paper Fig. 4)")
     B = Parameter(2.3077, "1/(A*h)", "exponential zone time constant inverse (paper Fig. 4)")
@@ -48,6 +58,10 @@ class Battery(Component):
                      bounds=(0.0, 1.0))
     soc_min = Parameter(0.01, "1", "SOC at which the simulation stops: battery empty (choice)",
                         bounds=(0.0, 1.0))
+    v_min = Parameter(150.0, "V", "minimum terminal voltage under load (cut-off) for the "
+                      "discharge power capability (choice: 0.75 x 200 V nominal, the lowest "
+                      "voltage of the paper's Fig. 4 discharge curve); must stay above E/2 "
+                      "(~105 V), the matched-load fold", bounds=POSITIVE)
     s_per_h = Parameter(3600.0, "s/h", "seconds per hour", bounds=POSITIVE)
 
     it = Variable(lambda c: (1 - c.soc0) * c.q_factor * c.Q_rated, "A*h",
@@ -57,6 +71,7 @@ class Battery(Component):
     e = Variable(210.0, "V", "no-load voltage E")
     soc = Variable(0.7, "1", "state of charge (fraction)")
     p_elec = Variable(0.0, "W", "terminal power V_batt*i (> 0 discharging)")
+    p_dis_max = Variable(12980.0, "W", "discharge power capability v_min*(E - v_min)/R")
     e_chem = Variable(0.0, "J", "no-load energy delivered: integral of E*i")
     e_loss = Variable(0.0, "J", "resistive loss: integral of R*i^2")
 
@@ -79,6 +94,8 @@ class Battery(Component):
             sp.Eq(der(self.e_chem), self.e * i),
             sp.Eq(der(self.e_loss), self.R * i**2),
             sp.Eq(self.soc_out.u, self.soc),
+            sp.Eq(self.p_dis_max, sp.Max(self.v_min * (self.e - self.v_min) / self.R, 0)),
+            sp.Eq(self.p_dis_max_out.u, self.p_dis_max),
         ]
 
     def events(self):

@@ -10,12 +10,22 @@ limited by the envelope ``T_max(w) = min(T_peak, P_max/|w|)`` in both motor
 
 so the efficiency is P_mech/P_elec motoring and P_elec/P_mech generating; with
 the defaults its peak is about 94 % (tests map it). ``|w|`` is smoothed as
-``sqrt(w^2 + w_eps^2)``. The rotor inertia is lumped into the wheels so that
-motor, gear and wheels stay one rigid chain without a higher-index constraint.
+``sqrt(w^2 + w_eps^2)``.
+
+DC-link power limit: the inverter never draws more than ``p_dc_max`` (a signal
+from the HCU: what the enabled sources can deliver). The motoring torque is
+capped at the root of ``k_cu tau^2 + w tau + P_fixed = p_dc_max``
+(``P_fixed = k_fe |w| + k_fw w^2 + P_0 enable``), written without cancellation
+as ``T_dc = 2 dP/(w + sqrt(w^2 + 4 k_cu dP + w_eps^2))`` with
+``dP = max(p_dc_max - P_fixed, 0)`` (the ``w_eps^2`` keeps it finite at
+standstill and errs on the safe side by < w_eps^2/(2(w^2 + 4 k_cu dP))).
+
+The rotor inertia is lumped into the wheels so that motor, gear and wheels stay
+one rigid chain without a higher-index constraint.
 
 Connectors: p, n (Pin, DC side), flange (Flange, shaft), tau_ref (RealSignal,
-N*m), enable (RealSignal, 0/1), t_max_out (RealSignal, envelope at the current
-speed), p_elec_out (RealSignal, W), w_out (RealSignal, rad/s).
+N*m), enable (RealSignal, 0/1), p_dc_max (RealSignal, W), t_max_out (RealSignal,
+envelope at the current speed), p_elec_out (RealSignal, W), w_out (RealSignal, rad/s).
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ class PMSM(Component):
     flange = Port(Flange, "shaft")
     tau_ref = Port(RealSignal, "torque reference [N*m]")
     enable = Port(RealSignal, "enable (1) / disable (0)")
+    p_dc_max = Port(RealSignal, "DC-link power limit: most electrical power drawn [W]")
     t_max_out = Port(RealSignal, "torque envelope at the current speed [N*m]")
     p_elec_out = Port(RealSignal, "electrical power drawn [W]")
     w_out = Port(RealSignal, "shaft speed [rad/s]")
@@ -52,6 +63,7 @@ class PMSM(Component):
     w = Variable(0.0, "rad/s", "shaft speed")
     tau = Variable(0.0, "N*m", "shaft torque delivered (> 0 motor, < 0 generator)")
     t_max = Variable(400.0, "N*m", "torque envelope min(T_peak, P_max/|w|)")
+    t_dc = Variable(400.0, "N*m", "motoring torque at which p_elec reaches p_dc_max")
     p_mech = Variable(0.0, "W", "mechanical power tau*w")
     p_loss = Variable(0.0, "W", "machine and inverter losses")
     p_elec = Variable(0.0, "W", "electrical power from the bus")
@@ -61,6 +73,8 @@ class PMSM(Component):
 
     def equations(self):
         w_abs = sp.sqrt(self.w**2 + self.w_eps**2)
+        p_fixed = self.k_fe * w_abs + self.k_fw * self.w**2 + self.p_0 * self.enable.u
+        dp = sp.Max(self.p_dc_max.u - p_fixed, 0)
         return [
             sp.Eq(self.p.i + self.n.i, 0),
             sp.Eq(self.i_dc, self.p.i),
@@ -68,7 +82,10 @@ class PMSM(Component):
             sp.Eq(self.w, self.flange.w),
             sp.Eq(self.flange.tau, -self.tau),
             sp.Eq(self.t_max, sp.Min(self.t_peak, self.p_max / w_abs)),
-            sp.Eq(self.tau, sp.Max(-self.t_max, sp.Min(self.t_max, self.tau_ref.u))),
+            sp.Eq(self.t_dc, 2 * dp / (self.w + sp.sqrt(self.w**2 + 4 * self.k_cu * dp
+                                                        + self.w_eps**2))),
+            sp.Eq(self.tau, sp.Max(-self.t_max, sp.Min(self.t_max, self.t_dc,
+                                                       self.tau_ref.u))),
             sp.Eq(self.p_mech, self.tau * self.w),
             sp.Eq(self.p_loss, self.k_cu * self.tau**2 + self.k_fe * w_abs
                   + self.k_fw * self.w**2 + self.p_0 * self.enable.u),

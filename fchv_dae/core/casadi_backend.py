@@ -515,11 +515,20 @@ class CompiledModel:
                         continue
                     target = min(tout[j], b) if j < n_out else b
                     h = min(target - tc, o.max_segment)
-                    try:
-                        x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
-                    except RuntimeError as exc:
-                        self._raise(f"IDAS failed on [{tc:.6g}, {tc + h:.6g}] s: "
-                                    f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p, uc, du)
+                    while True:
+                        try:
+                            x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
+                            break
+                        except RuntimeError as exc:
+                            # a shorter step lets the guards see a mode switch that
+                            # lies before the point where the old mode's equations
+                            # lose their solution
+                            if h > 1e-3 * o.max_segment:
+                                h *= 0.5
+                                continue
+                            self._raise(f"IDAS failed on [{tc:.6g}, {tc + h:.6g}] s: "
+                                        f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p,
+                                        uc, du)
                     t1 = target if h == target - tc else tc + h
                     g1 = self._guards(x1, zz1, p, d, u_a + du * (t1 - a), du, t1)
                     cand = self._crossed(g0, g1, en)

@@ -37,6 +37,19 @@ the rest to the friction brakes. FC power asked of the stack: 0 (Start,
 RE_Brake, Pause), nominal (Accel_FCBat), ``P_motor + P_recharge`` limited to
 [0, P_max] (Cruise, Power_FC), with the recharge option
 ``P_recharge = clip(k_recharge (soc_target - SOC), 0, p_recharge_max)``.
+DC-link power limit sent to the motor inverter, by mode (what the sources that
+are on can deliver to the bus)::
+
+    p_dc_max = eta_batt_path min(p_batt_max, P_dis) + eta_fc_path P_fc(mode)
+    P_fc     = 0 (Start, RE_Brake, Pause), p_fc_nominal (Accel_FCBat),
+               p_fc_max (Cruise, Power_FC)
+
+with ``P_dis = v_min (E - v_min)/R`` the battery's discharge capability at its
+cut-off voltage. Without it the battery alone (Start: FC off) can be asked more
+than its matched-load power E^2/(4R) (15.9 kW at SOC 0.7), where
+``V i = (E - R i) i`` has no root. ``T_avail`` (the driver's AP denominator) is
+mode-independent on purpose: a mode-dependent one would make AP jump at every
+Start <-> Accel_FCBat switch and chatter across AP_th.
 Thresholds are parameters: ``ap_threshold`` [-], ``v_threshold`` [m/s],
 ``p_threshold`` [W], ``soc_low`` and ``soc_high`` as fractions (0-1).
 """
@@ -73,10 +86,12 @@ class HybridControlUnit(Component):
     p_motor = Port(RealSignal, "motor electrical power [W]")
     p_fc_nominal = Port(RealSignal, "stack nominal power [W]")
     p_fc_max = Port(RealSignal, "stack maximum power [W]")
+    p_batt_avail = Port(RealSignal, "battery discharge power capability [W]")
     tau_ref_out = Port(RealSignal, "motor torque reference [N*m]")
     brake_out = Port(RealSignal, "friction brake torque per wheel [N*m]")
     p_fc_ref_out = Port(RealSignal, "power asked of the stack [W]")
     motor_enable_out = Port(RealSignal, "motor enable [0/1]")
+    p_dc_max_out = Port(RealSignal, "DC-link power limit for the motor inverter [W]")
 
     ap_threshold = Parameter(0.3, "1", "AP_th (spec sec. 8 choice)", bounds=(0.0, 1.0))
     v_threshold = Parameter(20 / 3.6, "m/s", "V_th = 20 km/h (spec sec. 8 choice)",
@@ -99,11 +114,15 @@ class HybridControlUnit(Component):
     v_band = Parameter(0.2, "m/s", "hysteresis of v vs V_th (choice)", bounds=(0.0, None))
     soc_band = Parameter(0.02, "1", "hysteresis of the SOC limits (choice)", bounds=(0.0, None))
     v_stop = Parameter(0.1, "m/s", "speed taken as standstill (choice)", bounds=(0.0, None))
-    p_batt_max = Parameter(15e3, "W", "battery discharge power limit (choice: below the "
-                           "matched-load power E^2/(4R) ~ 19 kW of the paper's pack)",
-                           bounds=(0.0, None))
+    p_batt_max = Parameter(15e3, "W", "battery discharge power limit (choice); the HCU "
+                           "also caps it at the battery's capability v_min (E - v_min)/R, "
+                           "which keeps it below the matched-load fold E^2/(4R) (15.9 kW "
+                           "at SOC 0.7, 19.8 kW full)", bounds=(0.0, None))
     eta_fc_path = Parameter(0.95, "1", "FC converter efficiency assumed by the HCU",
                             bounds=(0.0, 1.0))
+    eta_batt_path = Parameter(0.95, "1", "battery converter efficiency assumed by the HCU "
+                              "(spec sec. 4; paper_fchv binds it to batt_conv.eta)",
+                              bounds=(0.0, 1.0))
     f_traction_max = Parameter(5500.0, "N", "traction-control force limit at the tyres "
                                "(0.8 of the tyre peak mu*m*g for 700 kg; choice)",
                                bounds=POSITIVE)
@@ -130,6 +149,7 @@ class HybridControlUnit(Component):
     p_request = Variable(0.0, "W", "request power T_ref * w_motor")
     p_recharge = Variable(0.0, "W", "recharge power (Cruise, Power_FC)")
     p_fc_ref = Variable(0.0, "W", "power asked of the stack")
+    p_dc_max = Variable(12330.0, "W", "DC-link power limit: sources on in this mode")
     fc_enable = Variable(0.0, "1", "FC enable")
     motor_enable = Variable(0.0, "1", "motor enable")
     battery_enable = Variable(1.0, "1", "battery enable (discharge allowed)")
@@ -165,6 +185,11 @@ class HybridControlUnit(Component):
             sp.Eq(self.p_fc_ref, sp.Piecewise((self.p_fc_nominal.u, self._is(2)),
                                               (follow, sp.Or(self._is(3), self._is(5))),
                                               (0, True))),
+            sp.Eq(self.p_dc_max, self.eta_batt_path * sp.Min(self.p_batt_max,
+                                                              self.p_batt_avail.u)
+                  + self.eta_fc_path * sp.Piecewise(
+                      (self.p_fc_nominal.u, self._is(2)),
+                      (self.p_fc_max.u, sp.Or(self._is(3), self._is(5))), (0, True))),
             sp.Eq(self.fc_enable, sp.Piecewise((1, sp.Or(self._is(2), self._is(3),
                                                          self._is(5))), (0, True))),
             sp.Eq(self.motor_enable, sp.Piecewise((0, self._is(6)), (1, True))),
@@ -174,6 +199,7 @@ class HybridControlUnit(Component):
             sp.Eq(self.brake_out.u, self.brake_torque / self.n_brakes),
             sp.Eq(self.p_fc_ref_out.u, self.p_fc_ref),
             sp.Eq(self.motor_enable_out.u, self.motor_enable),
+            sp.Eq(self.p_dc_max_out.u, self.p_dc_max),
         ]
 
     def events(self):

@@ -62,3 +62,14 @@ def test_discharge_until_empty_raises_terminal_event():
     soc = part["battery.soc"].values
     assert np.all(np.isfinite(soc)) and np.all(np.isfinite(part["battery.v"].values))
     np.testing.assert_allclose(soc, 1 - 13.0 * part.time.values / 3600.0 / Q_MAX, rtol=1e-8)
+
+
+@pytest.mark.parametrize("soc0", [1.0, 0.7, 0.3])
+def test_discharge_power_capability_below_the_fold(soc0):
+    # HPPC-style capability at the cut-off voltage: P_dis = v_min (E - v_min)/R,
+    # always below the matched-load power E^2/(4R) where V i = (E - R i) i folds
+    m = compile_model(battery_bench(1.3, soc0=soc0))
+    ds = m.simulate(np.array([0.0, 1.0]))
+    e, p_dis = float(ds["battery.e"][0]), float(ds["battery.p_dis_max"][0])
+    assert p_dis == pytest.approx(150.0 * (e - 150.0) / 0.69076, rel=1e-12)
+    assert p_dis < e**2 / (4 * 0.69076)

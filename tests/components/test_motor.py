@@ -16,12 +16,13 @@ T_SHORT = np.array([0.0, 0.01])  # the machine is algebraic apart from e_loss
 def bench():
     s = System("m", motor=PMSM(), bus=ConstantVoltage(V=500.0), gnd=Ground(),
                shaft=SpeedSource(w0=100.0), tref=SignalSource(level=0.0),
-               en=SignalSource(level=1.0))
+               en=SignalSource(level=1.0), pdc=SignalSource(level=1e9))
     s.connect(s.bus.p, s.motor.p)
     s.connect(s.bus.n, s.motor.n, s.gnd.p)
     s.connect(s.shaft.flange, s.motor.flange)
     s.connect(s.tref.y, s.motor.tau_ref)
     s.connect(s.en.y, s.motor.enable)
+    s.connect(s.pdc.y, s.motor.p_dc_max)
     return compile_model(s)
 
 
@@ -66,3 +67,26 @@ def test_peak_efficiency_over_grid(bench):
             best = max(best, r["p_mech"] / r["p_elec"])
     # spec: peak efficiency between 90 % and 95 % (measured ~94.3 %)
     assert 0.90 <= best <= 0.95
+
+
+@pytest.mark.parametrize("w", [0.0, 30.0, 120.0])
+def test_dc_link_power_limit(w):
+    # the inverter draws at most p_dc_max: the torque is cut to the root of
+    # k_cu tau^2 + w tau + P_fixed = p_dc_max (generating is not limited)
+    s = System("m", motor=PMSM(), bus=ConstantVoltage(V=500.0), gnd=Ground(),
+               shaft=SpeedSource(w0=w), tref=SignalSource(level=400.0),
+               en=SignalSource(level=1.0), pdc=SignalSource(level=5000.0))
+    s.connect(s.bus.p, s.motor.p)
+    s.connect(s.bus.n, s.motor.n, s.gnd.p)
+    s.connect(s.shaft.flange, s.motor.flange)
+    s.connect(s.tref.y, s.motor.tau_ref)
+    s.connect(s.en.y, s.motor.enable)
+    s.connect(s.pdc.y, s.motor.p_dc_max)
+    m = compile_model(s)
+    ds = m.simulate(T_SHORT)
+    p_elec, tau = float(ds["motor.p_elec"][-1]), float(ds["motor.tau"][-1])
+    assert 0 < tau < 400.0
+    # w_eps^2 under the root errs on the safe side: below the limit by < 0.5 %
+    assert 0.995 * 5000.0 < p_elec <= 5000.0
+    gen = m.simulate(T_SHORT, params={"tref.level": -100.0})
+    assert float(gen["motor.tau"][-1]) == pytest.approx(-100.0)

@@ -141,14 +141,21 @@ def test_derived_parameters_cannot_be_set(veh):
     assert rows["hcu.brake_torque_max"]["default"] == pytest.approx(1650.0)
 
 
-@pytest.mark.parametrize("name", ["EUDC", "UDDS", "HWFET", pytest.param(
-    "US06", marks=pytest.mark.xfail(strict=True, raises=fd.errors.SimulationError,
-                                    reason="known bug: IDAS convergence failure at t = 10.7 s "
-                                           "in Start mode during US06's 3.7 m/s^2 launch")),
-    "WLTC3a", "WLTC3b"])
+@pytest.mark.parametrize("name", ["EUDC", "UDDS", "HWFET", "US06", "WLTC3a", "WLTC3b"])
 def test_every_packaged_cycle_runs(veh, name):
     a = fd.simulate(veh, fd.cycles.get(name)).attrs
     assert np.isfinite(a["h2_consumed_g"]) and a["h2_consumed_g"] > 0
     assert a["energy_balance_error"] < 0.01
     # a miss is reported, never a crash
     assert np.isfinite(a["trace_rmse_kmh"])
+
+
+def test_us06_launch_keeps_the_battery_off_its_fold(veh):
+    # US06's 3.7 m/s^2 launch in Start (FC off) once drove the battery to its
+    # matched-load power E^2/(4R) (IDAS convergence failure at t = 10.7 s); the
+    # inverter's DC-link limit keeps the battery at or above its cut-off voltage
+    ds = fd.simulate(veh, fd.cycles.get("US06"))
+    v_min = 150.0  # battery.v_min
+    assert float(ds["battery.v"].min()) > v_min - 0.5
+    e2_4r = ds["battery.e"] ** 2 / (4 * 0.69076)
+    assert float((e2_4r - ds["p_batt"]).min()) > 2000.0
