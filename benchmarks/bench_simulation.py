@@ -30,12 +30,12 @@ def main():
     from tests.core.conftest import hysteresis_circuit
 
     m = compile_model(hysteresis_circuit())
-    t = np.linspace(0, 1.0, 101)
-    print(f"hysteresis RC, 1 s, 9 events: {median_time(lambda: m.simulate(t)) * 1e3:.1f} ms")
-    t2 = np.linspace(0, 1000.0, 1001)
-    m2 = compile_model(hysteresis_circuit())
-    print("hysteresis RC, 1000 s (~8000 events): "
-          f"{median_time(lambda: m2.simulate(t2, params={'c.C': 1.0}), n=3):.2f} s")
+    for t_end, n_out in ((1.0, 101), (100.0, 10001)):
+        t = np.linspace(0, t_end, n_out)
+        ds = m.simulate(t)
+        med = median_time(lambda t=t: m.simulate(t), n=5)
+        print(f"hysteresis RC circuit, {t_end:g} s, {ds.attrs['n_events']} events, "
+              f"{n_out} outputs: median of 5 {med * 1e3:.1f} ms")
     veh = fd.vehicles.paper_fchv()
     cyc = fd.cycles.get("NEDC")
     t0 = time.perf_counter()
