@@ -469,16 +469,19 @@ class CompiledModel:
         record(t0, x, zz, d, u, du)
         try:
             du_prev = du
+            g_end = None
             for a, b in zip(edges[:-1], edges[1:], strict=True):
                 u_a, du = input_on(a, b)
+                g_known = g_end  # guards at the current point, when already evaluated
                 if nu and not np.array_equal(du, du_prev):
                     # time event: an input's slope jumps at a table breakpoint, so
                     # algebraic variables (and guards) may jump: re-initialise, fire
                     # guards crossed by the jump, then settle the cascade
-                    x, zz, d = self._time_event(a, x, zz, p, d, u_a, du_prev, du, log)
+                    x, zz, d, g_known = self._time_event(
+                        a, x, zz, p, d, u_a, du_prev, du, log,
+                        g_old=g_end[0] if g_end is not None else None)
                 du_prev = du
                 tc = a
-                g_known = None  # guards at the current point, when already evaluated
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     uc = u_a + du * (tc - a)
                     if g_known is None:
@@ -539,6 +542,7 @@ class CompiledModel:
                     if j < n_out and tc == tout[j]:
                         record(tc, x, zz, d, u_a + du * (tc - a), du)
                         j += 1
+                g_end = g_known
         except SimulationError as err:
             err.partial = make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
             raise
@@ -579,6 +583,7 @@ class CompiledModel:
             fa, fb = s[k] * g0[k], s[k] * ghi[k]
             side = 0
             xb, zzb, gb_all = xhi, zzhi, ghi
+            xa, zza = x0, zz0  # state at the bracket's left end: trials integrate from it
             it = 0
             while b - a > tol and it < 200:
                 it += 1
@@ -592,7 +597,7 @@ class CompiledModel:
                     m = 0.5 * (a + b)
                 # keep trial points away from the ends so the bracket shrinks
                 m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
-                xm, zzm = self._integrate(x0, zz0, p, d, u0, du, t0, m)
+                xm, zzm = self._integrate(xa, zza, p, d, u0 + du * a, du, t0 + a, m - a)
                 gm_all = self._guards(xm, zzm, p, d, u0 + du * m, du, t0 + m)
                 fm = s[k] * gm_all[k]
                 if fm > 0:
@@ -601,7 +606,7 @@ class CompiledModel:
                         fa *= 0.5
                     side = 1
                 else:
-                    a, fa = m, fm
+                    a, fa, xa, zza = m, fm, xm, zzm
                     if side == -1:
                         fb *= 0.5
                     side = -1
@@ -630,16 +635,24 @@ class CompiledModel:
             zz = self._solve_alg(zz, x_new, p, d_new, u, du, te)
         return x_new, zz, d_new
 
-    def _time_event(self, te, x, zz, p, d, u, du_old, du_new, log):
-        g_old = self._guards(x, zz, p, d, u, du_old, te)
+    def _time_event(self, te, x, zz, p, d, u, du_old, du_new, log, g_old=None):
+        """Input slope jump at ``te``; ``g_old``: the guards just before it, if known.
+
+        Returns ``(x, zz, d, known)`` with ``known`` the guards and enabled flags at
+        the new point when nothing fired (else None)."""
+        if g_old is None:
+            g_old = self._guards(x, zz, p, d, u, du_old, te)
         zz = self._solve_alg(zz, x, p, d, u, du_new, te)
         if not self.event_names:
-            return x, zz, d
+            return x, zz, d, None
         g_new, en = self._guards_en(x, zz, p, d, u, du_new, te)
         fired = list(self._crossed(g_old, g_new, en))
         if fired:
             x, zz, d = self._fire(fired, te, x, zz, p, d, u, du_new, log)
-        return self._cascade(te, x, zz, p, d, u, du_new, log)
+            return (*self._cascade(te, x, zz, p, d, u, du_new, log), None)
+        if not (en & self.event_has_cond & (self.event_dir * g_new > 0)).any():
+            return x, zz, d, (g_new, en)  # the cascade would fire nothing
+        return (*self._cascade(te, x, zz, p, d, u, du_new, log), None)
 
     def _cascade(self, te, x, zz, p, d, u, du, log, initial=False):
         if initial and self.assign_fun is not None:
