@@ -12,11 +12,12 @@ from .helpers import SignalSource, SpeedSource
 T_SHORT = np.array([0.0, 0.01])  # the machine is algebraic apart from e_loss
 
 
-@pytest.fixture(scope="module")
-def bench():
+def motor_bench(w0=100.0, tau_ref=0.0, p_dc_max=1e9):
+    """PMSM on a 500 V bus, shaft speed imposed, torque reference and DC-link limit
+    as constant signals (1e9 W: no limit)."""
     s = System("m", motor=PMSM(), bus=ConstantVoltage(V=500.0), gnd=Ground(),
-               shaft=SpeedSource(w0=100.0), tref=SignalSource(level=0.0),
-               en=SignalSource(level=1.0), pdc=SignalSource(level=1e9))
+               shaft=SpeedSource(w0=w0), tref=SignalSource(level=tau_ref),
+               en=SignalSource(level=1.0), pdc=SignalSource(level=p_dc_max))
     s.connect(s.bus.p, s.motor.p)
     s.connect(s.bus.n, s.motor.n, s.gnd.p)
     s.connect(s.shaft.flange, s.motor.flange)
@@ -24,6 +25,11 @@ def bench():
     s.connect(s.en.y, s.motor.enable)
     s.connect(s.pdc.y, s.motor.p_dc_max)
     return compile_model(s)
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return motor_bench()
 
 
 def run(bench, w, tau_ref):
@@ -73,16 +79,7 @@ def test_peak_efficiency_over_grid(bench):
 def test_dc_link_power_limit(w):
     # the inverter draws at most p_dc_max: the torque is cut to the root of
     # k_cu tau^2 + w tau + P_fixed = p_dc_max (generating is not limited)
-    s = System("m", motor=PMSM(), bus=ConstantVoltage(V=500.0), gnd=Ground(),
-               shaft=SpeedSource(w0=w), tref=SignalSource(level=400.0),
-               en=SignalSource(level=1.0), pdc=SignalSource(level=5000.0))
-    s.connect(s.bus.p, s.motor.p)
-    s.connect(s.bus.n, s.motor.n, s.gnd.p)
-    s.connect(s.shaft.flange, s.motor.flange)
-    s.connect(s.tref.y, s.motor.tau_ref)
-    s.connect(s.en.y, s.motor.enable)
-    s.connect(s.pdc.y, s.motor.p_dc_max)
-    m = compile_model(s)
+    m = motor_bench(w0=w, tau_ref=400.0, p_dc_max=5000.0)
     ds = m.simulate(T_SHORT)
     p_elec, tau = float(ds["motor.p_elec"][-1]), float(ds["motor.tau"][-1])
     assert 0 < tau < 400.0
