@@ -148,8 +148,8 @@ class CompiledModel:
         iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
                  "calc_ic": True, "suppress_algebraic": True,
                  "print_stats": False,
-                 # IDACalcIC's line-search failures are handled (fallback below);
-                 # SUNDIALS would print each one to stderr
+                 # SUNDIALS warnings off; IDACalcIC's line-search failures are handled
+                 # by the fallback below, but CasADi still prints their message
                  "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
@@ -223,10 +223,12 @@ class CompiledModel:
         self.derived_names = list(fs.derived)
         dsub = {sp.Symbol(k): v for k, v in fs.derived.items()}
         resolved = []
+        self._derived_sources: dict[str, set[str]] = {}
         for n in self.derived_names:
             e = dsub[sp.Symbol(n)]
             while e.free_symbols & set(dsub):
                 e = e.xreplace(dsub)
+            self._derived_sources[n] = {s.name for s in e.free_symbols}  # free ones only
             resolved.append(tr(e))
         self.derived_fun = ca.Function("derived", [p], [ca.vertcat(*resolved)
                                                         if resolved else ca.SX(0, 1)])
@@ -246,7 +248,7 @@ class CompiledModel:
         for k, v in (params or {}).items():
             if k in self.flat.derived:
                 expr = self.flat.derived[k]
-                src = ", ".join(sorted(s.name for s in expr.free_symbols))
+                src = ", ".join(sorted(self._derived_sources[k]))
                 raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
                                      f"set {src} instead")
             if k not in vals:
@@ -272,8 +274,7 @@ class CompiledModel:
             vals.update(derived)
         if check_bounds:
             self.check_bounds({k: vals[k] for k in (params or {})})
-            if params:
-                self.check_bounds({k: vals[k] for k in self.derived_names})
+            self.check_bounds({k: vals[k] for k in self.derived_names})
         return vals
 
     def check_bounds(self, values: dict) -> None:
@@ -392,7 +393,7 @@ class CompiledModel:
         dt = ahead[0] - tc
         if not 0 < dt <= o.max_segment:
             return 0, 0.0
-        eps = 1e-9 * max(1.0, abs(b))
+        eps = 1e-12 * max(1.0, abs(b))
         ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
                                    <= eps)
         k = len(ok) if ok.all() else int(np.argmin(ok))
@@ -426,7 +427,8 @@ class CompiledModel:
         # input segments: between table breakpoints the inputs are linear in time
         bps = [np.array([t0, tf])]
         for tt, yy in tabs:
-            kinks = tt[1:-1][_slope_changes(tt, yy)]
+            # the table's ends are kinks too: np.interp holds the end values outside
+            kinks = np.concatenate([tt[:1], tt[1:-1][_slope_changes(tt, yy)], tt[-1:]])
             bps.append(kinks[(kinks > t0) & (kinks < tf)])
         edges = np.unique(np.concatenate(bps))
         nu = len(tabs)
@@ -454,10 +456,11 @@ class CompiledModel:
             rec_t.append(tt)
             rec.append((x.copy(), zz.copy(), d.copy(), u.copy(), du.copy()))
 
-        def handle(cand, g0, xa, zza, x1, zz1, d, ua, du, ta, h, en):
+        def handle(cand, g0, xa, zza, x1, zz1, d, u_at, du, ta, h, en):
             nonlocal n_events
-            te, x, zz, fired = self._locate(cand, g0, xa, zza, x1, zz1, p, d, ua, du, ta, h, en)
-            u_e = ua + du * (te - ta)
+            te, x, zz, fired = self._locate(cand, g0, xa, zza, x1, zz1, p, d, u_at, du, ta, h,
+                                            en)
+            u_e = u_at(te)
             n_events += len(fired)
             x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
             x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
@@ -482,6 +485,12 @@ class CompiledModel:
                         g_old=g_end[0] if g_end is not None else None)
                 du_prev = du
                 tc = a
+
+                def u_at(tt, u_a=u_a, du=du, a=a):
+                    # one formula for the inputs on this segment, so that guards
+                    # evaluated at the same time agree to the last bit
+                    return u_a + du * (tt - a)
+
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     uc = u_a + du * (tc - a)
                     if g_known is None:
@@ -507,7 +516,7 @@ class CompiledModel:
                             cand = self._crossed(ga, G[:, i], en)
                             if cand.size:
                                 tc, x, zz, d = handle(cand, ga, xa, zza, X[:, i], Z[:, i], d,
-                                                      ua, du, ta, ts[i] - ta, en)
+                                                      u_at, du, ta, ts[i] - ta, en)
                                 hit = True
                                 break
                             ta, xa, zza, ga, ua = ts[i], X[:, i], Z[:, i], G[:, i], U[:, i]
@@ -536,12 +545,16 @@ class CompiledModel:
                     g1 = self._guards(x1, zz1, p, d, u_a + du * (t1 - a), du, t1)
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
-                        tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, uc, du, tc, h, en)
+                        tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)
                         continue
                     x, zz, tc, g_known = x1, zz1, t1, (g1, en)
                     if j < n_out and tc == tout[j]:
-                        record(tc, x, zz, d, u_a + du * (tc - a), du)
+                        record(tc, x, zz, d, u_at(tc), du)
                         j += 1
+                if j < n_out and tout[j] <= b + 1e-14 * max(1.0, abs(b)):
+                    # an event located within rounding of b ended the loop at b
+                    record(tout[j], x, zz, d, u_at(tout[j]), du)
+                    j += 1
                 g_end = g_known
         except SimulationError as err:
             err.partial = make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
@@ -568,12 +581,14 @@ class CompiledModel:
         mask = en & (s * g0 <= 0) & (s * g1 > 0)
         return np.nonzero(mask)[0]
 
-    def _locate(self, cand, g0, x0, zz0, x1, zz1, p, d, u0, du, t0, h, en):
-        """Earliest crossing among candidate guards; returns the firing-side state."""
+    def _locate(self, cand, g0, x0, zz0, x1, zz1, p, d, u_at, du, t0, h, en):
+        """Earliest crossing among candidate guards; returns the firing-side state.
+
+        ``u_at(t)``: the inputs at time ``t`` on the current segment."""
         s = self.event_dir
         lo, hi = 0.0, h
         xhi, zzhi = x1, zz1
-        ghi = self._guards(x1, zz1, p, d, u0 + du * h, du, t0 + h)
+        ghi = self._guards(x1, zz1, p, d, u_at(t0 + h), du, t0 + h)
         tol = self.options.event_tol
         for k in cand:
             # is guard k firing already at the current hi? (it is for the first candidate)
@@ -584,21 +599,27 @@ class CompiledModel:
             side = 0
             xb, zzb, gb_all = xhi, zzhi, ghi
             xa, zza = x0, zz0  # state at the bracket's left end: trials integrate from it
-            it = 0
+            it, nudged = 0, False
             while b - a > tol and it < 200:
                 it += 1
                 m = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-                if a - tol < m < a + 0.5 * tol:
+                if it % 8 == 0 or fa == 0.0:
+                    # every 8th step, and on a guard that is flat zero at a (where
+                    # the secant carries no information), bisect
+                    m, nudged = 0.5 * (a + b), False
+                elif a - tol < m < a + 0.5 * tol and not nudged:
                     # the secant puts the root at a (e.g. an input-driven guard, linear
                     # in time, evaluated on its root): test just past it. Without this
                     # the step lands on a itself and the search degrades to bisection.
-                    m = a + 0.5 * tol
-                elif not (a < m < b) or it % 8 == 0:
-                    m = 0.5 * (a + b)
+                    m, nudged = a + 0.5 * tol, True
+                elif not (a < m < b):
+                    m, nudged = 0.5 * (a + b), False
+                else:
+                    nudged = False
                 # keep trial points away from the ends so the bracket shrinks
                 m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
-                xm, zzm = self._integrate(xa, zza, p, d, u0 + du * a, du, t0 + a, m - a)
-                gm_all = self._guards(xm, zzm, p, d, u0 + du * m, du, t0 + m)
+                xm, zzm = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a, m - a)
+                gm_all = self._guards(xm, zzm, p, d, u_at(t0 + m), du, t0 + m)
                 fm = s[k] * gm_all[k]
                 if fm > 0:
                     b, fb, xb, zzb, gb_all = m, fm, xm, zzm, gm_all
@@ -610,6 +631,10 @@ class CompiledModel:
                     if side == -1:
                         fb *= 0.5
                     side = -1
+            if b - a > tol:
+                self._raise(f"locating event {self.event_names[k]!r} did not converge "
+                            f"(bracket [{t0 + a:.9g}, {t0 + b:.9g}] s after {it} trials)",
+                            t0 + a, d, xa, zza, p, u_at(t0 + a), du)
             hi, xhi, zzhi, ghi = b, xb, zzb, gb_all
         fired = list(self._crossed(g0, ghi, en))
         return t0 + hi, xhi, zzhi, fired
@@ -699,10 +724,14 @@ def _slope_changes(tt, yy, rtol=1e-9):
 
     Points on a straight line (idling, constant acceleration in 1 Hz tables) are
     not segment ends: the input is linear across them, and IDAS need not restart.
+    A slope change counts when it exceeds ``rtol`` times the table's largest
+    slope (the scale of the input itself, whatever its unit); a table with no
+    slope at all has no kink.
     """
     s = np.diff(yy) / np.diff(tt)
     ds = np.abs(np.diff(s))
-    return ds > rtol * np.maximum(1.0, np.maximum(np.abs(s[1:]), np.abs(s[:-1])))
+    scale = np.max(np.abs(s)) if len(s) else 0.0
+    return ds > rtol * scale
 
 
 def compile_model(system, options: SolverOptions | None = None) -> CompiledModel:

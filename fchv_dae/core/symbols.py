@@ -29,9 +29,15 @@ class der(sp.Function):
 
     nargs = 1
 
-    def _latex(self, printer):
-        arg = printer._print(self.args[0])
-        return r"\frac{\mathrm{d} " + arg + r"}{\mathrm{d} t}"
+    def _latex(self, printer, exp=None):
+        (x,) = self.args
+        arg = printer._print(x)
+        if not x.is_Atom:
+            arg = r"\left(" + arg + r"\right)"
+        out = r"\frac{\mathrm{d} " + arg + r"}{\mathrm{d} t}"
+        if exp is not None:
+            out = r"\left(" + out + r"\right)^{" + exp + "}"
+        return out
 
     def _sympystr(self, printer):
         return f"der({printer._print(self.args[0])})"

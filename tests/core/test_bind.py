@@ -67,3 +67,20 @@ def test_bad_bindings_are_model_errors():
         flatten(s)
     with pytest.raises(ModelError, match="parameter symbol"):
         s.bind(2.0, 1.0)
+
+
+def test_chained_binding_names_the_free_sources():
+    s = rc()
+    s.bind(s.c.v0, 1000.0 * s.c.C)  # v0 -> C -> R
+    m = compile_model(s)
+    with pytest.raises(ParameterError, match=r"'c.v0' is derived .*set r.R instead"):
+        m.simulate(np.linspace(0, 1, 3), params={"c.v0": 1.0})
+    ds = m.simulate(np.array([0.0, 1e-9]), params={"r.R": 200.0})
+    assert float(ds["c.v"][0]) == pytest.approx(1000.0 * 0.1 / 200.0)
+
+
+def test_derived_default_outside_bounds_is_an_error():
+    s = rc(bind=False)
+    s.bind(s.c.C, 1e-5 * s.r.R - 1e-2)  # -0.009 F with the default R
+    with pytest.raises(ParameterError, match=r"c.C.*outside its bounds"):
+        compile_model(s).simulate(np.linspace(0, 1, 3))

@@ -92,15 +92,14 @@ def test_battery_latex_equals_sympy_latex_of_component_expressions():
     assert tex.startswith("\\begin{align}") and tex.rstrip().endswith("\\end{align}")
     assert "% battery" in tex
     # the component filter keeps the battery's equations and its connections only
-    assert all(e.origin.startswith("battery") or "battery" in e.origin
-               for e in rep.equations())
+    assert all("battery" in e.origin for e in rep.equations())
 
 
 def test_path_style_latex():
     assert path_latex("wheel_f.re") == r"\mathrm{wheel\_f}.re"
     assert path_latex("battery.e_chem") == r"\mathrm{battery}.e_{chem}"
     tex = fd.inspect(bench(), component="battery").to_latex(names="path")
-    assert r"\mathrm{battery}.E_{0}" in tex or r"\mathrm{battery}.E0" in tex
+    assert r"\mathrm{battery}.E_{0}" in tex
     with pytest.raises(ValueError, match="names"):
         fd.inspect(bench()).to_latex(names="fancy")
 
@@ -183,3 +182,9 @@ def test_der_is_printed_as_modelica_text():
     x = sp.Symbol("c.v")
     assert sp.sstr(der(x)) == "der(c.v)"
     assert sp.latex(der(x)) == r"\frac{\mathrm{d} c.v}{\mathrm{d} t}"
+
+
+def test_der_latex_in_powers_and_of_expressions():
+    x, y = sp.symbols("x y")
+    assert sp.latex(der(x) ** 2) == r"\left(\frac{\mathrm{d} x}{\mathrm{d} t}\right)^{2}"
+    assert sp.latex(der(x + y)) == r"\frac{\mathrm{d} \left(x + y\right)}{\mathrm{d} t}"

@@ -143,7 +143,13 @@ def test_derived_parameters_cannot_be_set(veh):
 
 @pytest.mark.parametrize("name", ["EUDC", "UDDS", "HWFET", "US06", "WLTC3a", "WLTC3b"])
 def test_every_packaged_cycle_runs(veh, name):
-    a = fd.simulate(veh, fd.cycles.get(name)).attrs
+    ds = fd.simulate(veh, fd.cycles.get(name))
+    a = ds.attrs
+    # no guard fires twice at one crossing (a located event is on the firing side)
+    times, guards = ds["event_time"].values, ds["event_guard"].values
+    twice = [(g, t) for g, t, g2, t2 in zip(guards, times, guards[1:], times[1:], strict=False)
+             if g == g2 and t2 - t < 1e-3]
+    assert not twice
     assert np.isfinite(a["h2_consumed_g"]) and a["h2_consumed_g"] > 0
     assert a["energy_balance_error"] < 0.01
     # a miss is reported, never a crash

@@ -1,0 +1,131 @@
+"""Input segments, multi-point IDAS calls and event location edge cases."""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from fchv_dae.components.electrical import Capacitor, Ground
+from fchv_dae.core import (
+    Component,
+    Discrete,
+    Input,
+    SolverOptions,
+    System,
+    Variable,
+    When,
+    compile_model,
+    der,
+)
+
+from ..components.helpers import TableCurrent
+from .conftest import hysteresis_circuit
+
+
+class Probe(Component):
+    """y = u(t) for an input table, a clock state, and an event when ``g(u)`` rises."""
+
+    u = Input("1", "probed input")
+    y = Variable(0.0, "1", "the input's value")
+    clock = Variable(0.0, "s", "time")
+    fired = Discrete(0, "1", "set by the event")
+
+    def __init__(self, guard=None, once=True, **kw):
+        super().__init__(**kw)
+        object.__setattr__(self, "_guard", guard)
+        object.__setattr__(self, "_once", once)
+
+    def equations(self):
+        return [sp.Eq(self.y, self.u), sp.Eq(der(self.clock), 1)]
+
+    def events(self):
+        if self._guard is None:
+            return []
+        return [When("probe", self._guard(self.u), +1, {self.fired: 1},
+                     condition=sp.Eq(self.fired, 0) if self._once else None)]
+
+
+def probe(t, y, guard=None, once=True):
+    s = System("s", pr=Probe(guard, once))
+    s.pr.set_table("u", t, y)
+    return compile_model(s)
+
+
+def test_chunked_and_single_step_runs_agree():
+    # the hysteresis RC: tau_on = 0.08 s, tau_off = 0.4 s, switching at 4 V / 6 V
+    t = np.linspace(0.0, 1.0, 101)
+    one = compile_model(hysteresis_circuit(), SolverOptions(chunk=1)).simulate(t)
+    many = compile_model(hysteresis_circuit(), SolverOptions()).simulate(t)
+    assert one.attrs["n_events"] == many.attrs["n_events"] > 5
+    np.testing.assert_allclose(many["event_time"], one["event_time"], atol=1e-8)
+    # both within the solver tolerance of each other (each is within ~1e-7 V of
+    # the analytic exponentials: tests/core/test_simulation.py)
+    np.testing.assert_allclose(many["c.v"], one["c.v"], atol=1e-6)
+    assert list(many.time.values) == list(t)
+
+
+def test_table_shorter_than_the_run_holds_its_end_value():
+    # np.interp semantics: before the table's first time and after its last one the
+    # input holds the end values, so both ends are segment boundaries
+    m = probe([1.0, 2.0], [0.0, 1.0])
+    t = np.linspace(0.0, 3.0, 31)
+    ds = m.simulate(t)
+    np.testing.assert_allclose(ds["pr.y"], np.interp(t, [1.0, 2.0], [0.0, 1.0]), atol=1e-12)
+
+
+def test_current_table_charges_a_capacitor_exactly():
+    # C dv/dt = i(t), i a 0 -> 1 A ramp over [0, 1] s held at 1 A: v = t^2/2, then t - 1/2
+    s = System("s", src=TableCurrent(), c=Capacitor(C=1.0, v0=0.0), gnd=Ground())
+    s.connect(s.src.p, s.c.n, s.gnd.p)
+    s.connect(s.src.n, s.c.p)
+    s.src.set_table("i_set", [0.0, 1.0], [0.0, 1.0])
+    t = np.linspace(0.0, 3.0, 31)
+    v = compile_model(s).simulate(t)["c.v"].values
+    exact = np.where(t <= 1.0, t**2 / 2, t - 0.5)
+    np.testing.assert_allclose(v, exact, atol=1e-7)
+
+
+def test_small_valued_tables_keep_their_curvature():
+    # 4e-10 t^2 at 1 Hz: slopes change by 8e-10 per point, small in absolute terms
+    # but not relative to the table's own slopes; every point stays a kink
+    tt = np.arange(0.0, 101.0)
+    m = probe(tt, 4e-10 * tt**2)
+    ds = m.simulate(np.array([0.0, 50.0, 100.0]))
+    np.testing.assert_allclose(ds["pr.y"], [0.0, 1e-6, 4e-6], rtol=1e-12)
+
+
+def test_collinear_points_are_merged_without_changing_the_input():
+    tt = np.arange(0.0, 11.0)
+    yy = np.where(tt <= 5, 2.0 * tt, 10.0)  # one kink at t = 5
+    from fchv_dae.core.casadi_backend import _slope_changes
+
+    assert list(tt[1:-1][_slope_changes(tt, yy)]) == [5.0]
+    ds = probe(tt, yy).simulate(np.linspace(0.0, 10.0, 21))
+    np.testing.assert_allclose(ds["pr.y"], np.interp(ds.time, tt, yy), atol=1e-12)
+
+
+def test_event_just_before_the_end_keeps_the_last_output():
+    m = probe([0.0, 1.0], [0.0, 1.0], guard=lambda u: u - (1.0 - 1e-10))
+    t = np.linspace(0.0, 1.0, 11)
+    ds = m.simulate(t)
+    assert list(ds.time.values) == list(t)
+    assert ds["event_time"].size == 1
+    assert float(ds["event_time"][0]) == pytest.approx(1.0 - 1e-10, abs=1e-9)
+    only = m.simulate(np.array([0.0, 1.0]))
+    assert list(only.time.values) == [0.0, 1.0]
+
+
+def test_flat_zero_guard_is_located():
+    # Max(0, u - 0.7) is exactly 0 before the crossing: no secant information
+    m = probe([0.0, 1.0], [0.0, 1.0], guard=lambda u: sp.Max(0, u - 0.7))
+    ds = m.simulate(np.linspace(0.0, 1.0, 3))
+    (te,) = ds["event_time"].values
+    assert te == pytest.approx(0.7, abs=1e-8)
+
+
+def test_linear_input_guard_fires_once():
+    # a guard linear in the input, located on its root, must not fire again
+    # on the next step through rounding of the input's value
+    m = probe([0.0, 10.0], [0.0, 10.0], guard=lambda u: u - 3.0, once=False)
+    ds = m.simulate(np.linspace(0.0, 10.0, 11))
+    assert ds["event_time"].size == 1
+    assert float(ds["event_time"][0]) == pytest.approx(3.0, abs=1e-8)
