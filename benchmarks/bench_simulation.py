@@ -43,7 +43,7 @@ def main():
     print(f"NEDC first run (flatten + compile + simulate): {time.perf_counter() - t0:.2f} s")
     med = median_time(lambda: fd.simulate(veh, cyc), n=7)
     print(f"NEDC median of 7: {med:.3f} s, real-time factor {cyc.duration / med:.0f}x")
-    for name in ("UDDS", "HWFET", "WLTC3b"):
+    for name in ("UDDS", "HWFET", "US06", "WLTC3b"):
         c = fd.cycles.get(name)
         fd.simulate(veh, c)
         m = median_time(lambda c=c: fd.simulate(veh, c), n=3)
