@@ -35,9 +35,16 @@ from fchv_dae.study.optimise import (
     sqp_minimize,
 )
 from fchv_dae.study.rsm import ResponseFit, fit_response
-from fchv_dae.study.runner import evaluate_run, run_study, simulate_metrics
+from fchv_dae.study.runner import (
+    evaluate_run,
+    extract_series,
+    run_study,
+    simulate_dataset,
+    simulate_metrics,
+)
 from fchv_dae.study.spec import (
     KNOWN_METRICS,
+    ArchiveSpec,
     Constraint,
     CycleSpec,
     DesignSpec,
@@ -51,6 +58,7 @@ from fchv_dae.study.spec import (
 
 __all__ = [
     "KNOWN_METRICS",
+    "ArchiveSpec",
     "Constraint",
     "CycleSpec",
     "Design",
@@ -67,6 +75,7 @@ __all__ = [
     "combine_surfaces",
     "d_optimal_indices",
     "evaluate_run",
+    "extract_series",
     "fit_response",
     "generate_design",
     "latin_hypercube",
@@ -78,6 +87,7 @@ __all__ = [
     "parse_linear",
     "plot_study",
     "run_study",
+    "simulate_dataset",
     "simulate_metrics",
     "sqp_minimize",
     "summary_text",

@@ -27,6 +27,17 @@ Optimum
     run), ``optimum_status/message[cycle]``, ``objective_predicted``,
     ``objective_confirmed``, ``constraint_predicted/confirmed[constraint, cycle]``.
 
+Time series (only with ``[archive] timeseries = [...]`` in the study)
+    ``ts_<name>@<cycle>[run, time_<cycle>]`` for every requested variable and cycle
+    (cycles differ in length, so each has its own time dimension, coordinate
+    ``time_<cycle>`` in s, present once a run on that cycle has succeeded), NaN for
+    failed and pending runs, with ``units`` and ``long_name`` copied from the
+    simulation result (and attributes ``timeseries_name``, ``cycle``);
+    ``baseline_ts_<name>@<cycle>[time_<cycle>]``, ``optimum_ts_<name>@<cycle>``
+    (confirmation run of the reported optimum) and
+    ``round_confirm_ts_<name>@<cycle>[round, time_<cycle>]``. For example
+    ``ds["ts_soc@NEDC"].sel(run=3)``.
+
 Rounds of sequential response surfaces (dimension ``round``)
     ``run_round[run]`` (the round whose design added the run), ``best_run`` (best
     design run meeting every constraint, -1: none), ``round_min/max/centre[round,
@@ -84,6 +95,7 @@ __all__ = [
     "summary_text",
     "plot_study",
     "package_version",
+    "series_var",
 ]
 
 FINISHED = ("ok", "failed")
@@ -102,12 +114,21 @@ class RunRecord:
         Metric values (floats).
     elapsed : float
         Wall time of the evaluation [s] (NaN when unknown).
+    series : dict
+        Requested time series ``{name: 1-D float array}`` on :attr:`time`.
+    time : numpy.ndarray or None
+        Time [s] of the series (``None``: no series).
+    series_attrs : dict
+        ``{name: {"units": ..., "long_name": ...}}`` from the simulation result.
     """
 
     status: str = "pending"
     message: str = ""
     metrics: dict[str, float] = field(default_factory=dict)
     elapsed: float = math.nan
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    time: np.ndarray | None = None
+    series_attrs: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def finished(self) -> bool:
@@ -357,6 +378,8 @@ def build_dataset(state: ArchiveState) -> xr.Dataset:
     )
     if state.rounds:
         _add_rounds(ds, state, metrics)
+    if study.archive.timeseries:
+        _add_series(ds, state)
 
     optimizer_info: dict[str, Any] = {}
     if state.optimum is not None:
@@ -406,6 +429,7 @@ class _Builder:
 
     def __init__(self, coords: Mapping[str, Any]) -> None:
         self.coords: dict[str, np.ndarray] = {k: np.asarray(v) for k, v in coords.items()}
+        self.coord_attrs: dict[str, dict[str, Any]] = {}
         self.vars: dict[str, xr.Variable] = {}
         self.attrs: dict[str, Any] = {}
 
@@ -434,8 +458,8 @@ class _Builder:
         return {k: int(v.shape[0]) for k, v in self.coords.items()}
 
     def dataset(self) -> xr.Dataset:
-        return xr.Dataset(self.vars, coords={k: (k, v) for k, v in self.coords.items()},
-                          attrs=self.attrs)
+        coords = {k: (k, v, self.coord_attrs.get(k, {})) for k, v in self.coords.items()}
+        return xr.Dataset(self.vars, coords=coords, attrs=self.attrs)
 
 
 def best_feasible_run(
@@ -560,6 +584,110 @@ def _add_rounds(ds: _Builder, state: ArchiveState, metrics: list[str]) -> None:
         ds["round_coef"] = (("round", "response", "term"), coef)
 
 
+#: Attributes of a simulation variable copied to its archived time series.
+SERIES_ATTRS = ("units", "long_name")
+
+
+def series_var(name: str, cycle: str, prefix: str = "") -> str:
+    """Archive variable of time series ``name`` on ``cycle``.
+
+    Examples
+    --------
+    >>> series_var("soc", "NEDC"), series_var("battery.v", "UDDS", "baseline_")
+    ('ts_soc@NEDC', 'baseline_ts_battery.v@UDDS')
+    """
+    return f"{prefix}ts_{name}@{cycle}"
+
+
+def _on_grid(rec: RunRecord, name: str, time: np.ndarray) -> np.ndarray:
+    """``rec``'s series ``name`` on ``time`` (NaN where it has none)."""
+    values = rec.series.get(name)
+    if values is None or rec.time is None:
+        return np.full(time.size, np.nan)
+    values = np.asarray(values, dtype=float)
+    t = np.asarray(rec.time, dtype=float)
+    if t.shape == time.shape and np.allclose(t, time, rtol=0, atol=1e-9):
+        return values
+    if t.size == 0:  # pragma: no cover - defensive
+        return np.full(time.size, np.nan)
+    return np.interp(time, t, values, left=np.nan, right=np.nan)
+
+
+def _add_series(ds: _Builder, state: ArchiveState) -> None:
+    """``ts_<name>@<cycle>`` variables (see the module docstring)."""
+    study = state.study
+    names = list(study.archive.timeseries)
+    n = state.natural.shape[0]
+    rounds = state.rounds
+    for cycle in study.cycle_names:
+        recs = [state.records.get((r, cycle)) for r in range(n)]
+        extra = [state.baseline.get(cycle), state.confirm.get(cycle)]
+        extra += [rnd.confirm.get(cycle) for rnd in rounds]
+        with_series = [
+            rec for rec in [*recs, *extra]
+            if rec is not None and rec.status == "ok" and rec.time is not None
+        ]
+        if not with_series:
+            continue  # the time axis of the cycle is not known yet
+        dim = f"time_{cycle}"
+        time = np.asarray(with_series[0].time, dtype=float)
+        ds.coords[dim] = time
+        ds.coord_attrs[dim] = {"units": "s", "long_name": f"time on {cycle}"}
+
+        def column(rec: RunRecord | None, name: str, grid: np.ndarray = time) -> np.ndarray:
+            if rec is None or rec.status != "ok":
+                return np.full(grid.size, np.nan)
+            return _on_grid(rec, name, grid)
+
+        for name in names:
+            attrs: dict[str, Any] = {}
+            for rec in with_series:
+                if name in rec.series_attrs:
+                    attrs = {k: v for k, v in rec.series_attrs[name].items()
+                             if k in SERIES_ATTRS}
+                    break
+            attrs |= {"timeseries_name": name, "cycle": cycle}
+            var = series_var(name, cycle)
+            ds[var] = (("run", dim), np.array([column(rec, name) for rec in recs],
+                                              dtype=float).reshape(n, time.size))
+            ds[var].attrs.update(attrs)
+            if state.baseline:
+                var = series_var(name, cycle, "baseline_")
+                ds[var] = (dim, column(state.baseline.get(cycle), name))
+                ds[var].attrs.update(attrs)
+            if state.confirm and state.optimum_natural is not None:
+                var = series_var(name, cycle, "optimum_")
+                ds[var] = (dim, column(state.confirm.get(cycle), name))
+                ds[var].attrs.update(attrs)
+            if rounds:
+                var = series_var(name, cycle, "round_confirm_")
+                ds[var] = (("round", dim), np.array(
+                    [column(rnd.confirm.get(cycle), name) for rnd in rounds], dtype=float
+                ).reshape(len(rounds), time.size))
+                ds[var].attrs.update(attrs)
+
+
+def _attach_series(ds: xr.Dataset, rec: RunRecord, cycle: str, prefix: str,
+                   index: int | None) -> None:
+    """Put the archived series of a finished run back into ``rec`` (for resuming)."""
+    if rec.status != "ok" or f"time_{cycle}" not in ds.coords:
+        return
+    found = False
+    for var in ds.data_vars:
+        name = str(var)
+        if not name.startswith(f"{prefix}ts_") or not name.endswith(f"@{cycle}"):
+            continue
+        series = str(ds[var].attrs.get("timeseries_name", name[len(prefix) + 3:
+                                                                 -len(cycle) - 1]))
+        values = ds[var].values if index is None else ds[var].values[index]
+        rec.series[series] = np.asarray(values, dtype=float).copy()
+        rec.series_attrs[series] = {k: ds[var].attrs[k] for k in SERIES_ATTRS
+                                    if k in ds[var].attrs}
+        found = True
+    if found:
+        rec.time = np.asarray(ds[f"time_{cycle}"].values, dtype=float).copy()
+
+
 def read_rounds(
     ds: xr.Dataset,
 ) -> tuple[list[int], list[tuple[np.ndarray | None, dict[str, RunRecord], np.ndarray,
@@ -588,6 +716,7 @@ def read_rounds(
                         st, str(ds["round_confirm_message"].values[r, i]),
                         _row_metrics(ds["round_confirm_metrics"].values[r, i], metrics),
                     )
+                    _attach_series(ds, recs[c], c, "round_confirm_", r)
             out.append((x if np.all(np.isfinite(x)) else None, recs,
                         np.asarray(ds["round_min"].values[r], dtype=float),
                         np.asarray(ds["round_max"].values[r], dtype=float)))
@@ -783,6 +912,7 @@ def read_records(
                     st, str(message[r, i]), _row_metrics(values[r, i], metrics),
                     float(elapsed[r, i]),
                 )
+                _attach_series(ds, records[(r, c)], c, "", r)
 
     def cycle_records(prefix: str) -> dict[str, RunRecord]:
         out: dict[str, RunRecord] = {}
@@ -795,6 +925,7 @@ def read_records(
                     st, str(ds[f"{prefix}_message"].values[i]),
                     _row_metrics(ds[f"{prefix}_metrics"].values[i], metrics),
                 )
+                _attach_series(ds, out[c], c, f"{prefix}_", None)
         return out
 
     optimum = np.asarray(ds["optimum"].values, dtype=float) if "optimum" in ds else None
@@ -865,6 +996,12 @@ def summary_text(ds: xr.Dataset) -> str:
                 shown += 1
     if n_failed > shown:
         lines.append(f"  ... and {n_failed - shown} more failures")
+    series = sorted({str(ds[v].attrs.get("timeseries_name")) for v in ds.data_vars
+                     if str(v).startswith("ts_") and "timeseries_name" in ds[v].attrs})
+    if series:
+        axes = ", ".join(f"{c} {ds.sizes[f'time_{c}']} samples" for c in cycles
+                         if f"time_{c}" in ds.dims)
+        lines.append(f"Time series per run: {', '.join(series)} ({axes}; ds['ts_<name>@<cycle>'])")
     if a.get("fit_error"):
         lines.append(f"Fit failed: {a['fit_error']}")
 

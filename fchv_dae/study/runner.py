@@ -29,15 +29,20 @@
    best objective; every round is archived.
 
 The evaluation function is injectable: ``evaluate(params, cycle_name, vehicle) ->
-{metric: value}``. The default, :func:`simulate_metrics`, imports fchv_dae's simulator
+{metric: value}``, or an :class:`xarray.Dataset` like :func:`fchv_dae.simulate`'s (the
+metrics are its numeric attributes; needed when the study archives time series, see
+``[archive] timeseries``). The default, :func:`simulate_metrics` (or
+:func:`simulate_dataset` when time series are archived), imports fchv_dae's simulator
 only when called. It must be picklable (a module-level function) for process pools and
-Dask.
+Dask. The requested series are extracted (and resampled) in the worker, so only them
+travel back with the metrics.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import difflib
 import functools
 import math
 import pickle
@@ -53,6 +58,7 @@ import xarray as xr
 
 from fchv_dae.errors import StudyError
 from fchv_dae.study.archive import (
+    SERIES_ATTRS,
     ArchiveState,
     RoundState,
     RunRecord,
@@ -67,10 +73,11 @@ from fchv_dae.study.optimise import combine_surfaces, optimise_surfaces
 from fchv_dae.study.rsm import ResponseFit, fit_response
 from fchv_dae.study.spec import Study, resolve_known_paths
 
-__all__ = ["Evaluator", "run_study", "simulate_metrics", "evaluate_run", "trust_region"]
+__all__ = ["Evaluator", "run_study", "simulate_metrics", "simulate_dataset", "evaluate_run",
+           "extract_series", "trust_region"]
 
-#: ``evaluate(params, cycle_name, vehicle) -> {metric: value}``
-Evaluator = Callable[[dict[str, float], str, str], Mapping[str, float]]
+#: ``evaluate(params, cycle_name, vehicle) -> {metric: value}`` or an ``xarray.Dataset``
+Evaluator = Callable[[dict[str, float], str, str], "Mapping[str, float] | xr.Dataset"]
 
 #: Task key: ("design", run index, cycle), ("baseline", -1, cycle) or ("confirm", -1, cycle)
 TaskKey = tuple[str, int, str]
@@ -111,9 +118,22 @@ def simulate_metrics(params: dict[str, float], cycle_name: str, vehicle: str) ->
     dict
         ``{metric: float}``.
     """
+    return _numeric_attrs(simulate_dataset(params, cycle_name, vehicle))
+
+
+def simulate_dataset(params: dict[str, float], cycle_name: str, vehicle: str) -> xr.Dataset:
+    """Evaluator returning the whole simulation result (for archived time series).
+
+    Like :func:`simulate_metrics` (same simulation, same metrics: the dataset's numeric
+    attributes), but returns :func:`fchv_dae.simulate`'s dataset; :func:`evaluate_run`
+    takes the metrics and the requested series from it in the worker.
+    """
     import fchv_dae
 
-    result = fchv_dae.simulate(_vehicle_model(vehicle), _drive_cycle(cycle_name), dict(params))
+    return fchv_dae.simulate(_vehicle_model(vehicle), _drive_cycle(cycle_name), dict(params))
+
+
+def _numeric_attrs(result: xr.Dataset) -> dict[str, float]:
     out: dict[str, float] = {}
     for key, value in result.attrs.items():
         if isinstance(value, bool | np.bool_):
@@ -126,17 +146,116 @@ def simulate_metrics(params: dict[str, float], cycle_name: str, vehicle: str) ->
     return out
 
 
+class _SeriesError(Exception):
+    """A requested time series cannot be taken from the evaluation result."""
+
+
+def extract_series(
+    result: xr.Dataset, names: Iterable[str], step: float | None = None
+) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+    """The time series ``names`` of a simulation result, resampled to ``step``.
+
+    Parameters
+    ----------
+    result : xarray.Dataset
+        A dataset like :func:`fchv_dae.simulate` returns (one-dimensional variables over
+        a numeric time coordinate).
+    names : iterable of str
+        Variable names.
+    step : float, optional
+        Resampling step [s] from the first to the last time (the last time is always
+        included). Linear interpolation; integer and boolean variables hold the previous
+        value. ``None``: the result's own times.
+
+    Returns
+    -------
+    time : numpy.ndarray
+    series : dict
+        ``{name: float array on time}``.
+    attrs : dict
+        ``{name: {"units": ..., "long_name": ...}}``.
+
+    Raises
+    ------
+    ValueError
+        A name that is not a one-dimensional numeric variable (with close matches).
+
+    Examples
+    --------
+    >>> ds = xr.Dataset({"soc": ("time", [0.7, 0.6, 0.65], {"units": "1"})},
+    ...                 coords={"time": [0.0, 1.0, 2.0]})
+    >>> t, s, a = extract_series(ds, ["soc"], 0.5)
+    >>> t.tolist(), s["soc"].round(3).tolist(), a
+    ([0.0, 0.5, 1.0, 1.5, 2.0], [0.7, 0.65, 0.6, 0.625, 0.65], {'soc': {'units': '1'}})
+    """
+    time: np.ndarray | None = None
+    dim: str | None = None
+    series: dict[str, np.ndarray] = {}
+    attrs: dict[str, dict[str, Any]] = {}
+    available = [str(v) for v in result.data_vars]
+    for name in names:
+        if name not in result.data_vars:
+            close = difflib.get_close_matches(name, available, n=3)
+            hint = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
+            raise _SeriesError(
+                f"time series {name!r} (archive.timeseries) is not a variable of the "
+                f"simulation result; {hint}fix the name in [archive] (e.g. speed, soc, "
+                f"h2_mass, p_fc, or a model path such as battery.v)"
+            )
+        var = result[name]
+        if var.ndim != 1 or var.dims[0] not in result.coords or (
+            dim is not None and var.dims[0] != dim
+        ):
+            raise _SeriesError(
+                f"time series {name!r} (archive.timeseries) has dimensions {var.dims}, not "
+                f"the simulation time alone; archive a variable over time"
+            )
+        if not (np.issubdtype(var.dtype, np.number) or var.dtype == bool):
+            raise _SeriesError(
+                f"time series {name!r} (archive.timeseries) is not numeric ({var.dtype})"
+            )
+        if time is None:
+            dim = var.dims[0]
+            time = np.asarray(result[dim].values, dtype=float)
+        values = np.asarray(var.values)
+        series[name] = values
+        attrs[name] = {k: var.attrs[k] for k in SERIES_ATTRS if k in var.attrs}
+    if time is None:
+        return np.zeros(0), {}, {}
+    if step is None:
+        return time, {k: v.astype(float) for k, v in series.items()}, attrs
+    grid = np.arange(time[0], time[-1] + 1e-9 * max(step, 1.0), step)
+    if grid[-1] < time[-1] - 1e-9:
+        grid = np.append(grid, time[-1])
+    out = {}
+    for name, values in series.items():
+        if np.issubdtype(values.dtype, np.integer) or values.dtype == bool:
+            idx = np.clip(np.searchsorted(time, grid + 1e-9, side="right") - 1, 0,
+                          time.size - 1)
+            out[name] = values[idx].astype(float)
+        else:
+            out[name] = np.interp(grid, time, values.astype(float))
+    return grid, out, attrs
+
+
 def evaluate_run(
     evaluate: Evaluator,
     params: dict[str, float],
     cycle: str,
     vehicle: str,
     required: tuple[str, ...] = (),
+    series: tuple[str, ...] = (),
+    series_step: float | None = None,
 ) -> RunRecord:
     """Run one evaluation and turn its outcome into a :class:`RunRecord`.
 
+    ``evaluate`` returns ``{metric: value}`` or an :class:`xarray.Dataset` (its numeric
+    attributes are the metrics; the time series ``series`` are taken from its variables
+    by :func:`extract_series`, resampled to ``series_step``).
+
     An exception becomes a ``"failed"`` record with ``"<ErrorType>: <message>"``; so
-    does a result that lacks a ``required`` metric or has it non-finite.
+    does a result that lacks a ``required`` metric or has it non-finite, or lacks a
+    requested time series.
     ``KeyboardInterrupt`` and ``SystemExit`` propagate (the study stops; finished runs
     stay in the archive).
 
@@ -149,16 +268,34 @@ def evaluate_run(
     'ZeroDivisionError: division by zero'
     """
     t0 = time.perf_counter()
+    t_series, values, attrs = None, {}, {}
     try:
         raw = evaluate(dict(params), cycle, vehicle)
-        metrics = {}
-        for key, value in dict(raw).items():
-            try:
-                metrics[str(key)] = float(value)
-            except (TypeError, ValueError):
-                continue
+        if isinstance(raw, xr.Dataset):
+            metrics = _numeric_attrs(raw)
+        else:
+            metrics = {}
+            for key, value in dict(raw).items():
+                try:
+                    metrics[str(key)] = float(value)
+                except (TypeError, ValueError):
+                    continue
     except Exception as exc:
         return RunRecord("failed", f"{type(exc).__name__}: {exc}", {}, time.perf_counter() - t0)
+    if series:
+        try:
+            if not isinstance(raw, xr.Dataset):
+                raise _SeriesError(
+                    f"time series {', '.join(map(repr, series))} requested (archive."
+                    f"timeseries) but the evaluator returned only metrics; return the "
+                    f"simulation's xarray.Dataset (as simulate_dataset does)"
+                )
+            t_series, values, attrs = extract_series(raw, series, series_step)
+        except _SeriesError as exc:
+            return RunRecord("failed", str(exc), metrics, time.perf_counter() - t0)
+        except Exception as exc:
+            return RunRecord("failed", f"time series: {type(exc).__name__}: {exc}", metrics,
+                             time.perf_counter() - t0)
     elapsed = time.perf_counter() - t0
     for name in required:
         if name not in metrics:
@@ -167,7 +304,7 @@ def evaluate_run(
             )
         if not math.isfinite(metrics[name]):
             return RunRecord("failed", f"metric {name!r} is {metrics[name]}", metrics, elapsed)
-    return RunRecord("ok", "", metrics, elapsed)
+    return RunRecord("ok", "", metrics, elapsed, values, t_series, attrs)
 
 
 def _now() -> str:
@@ -198,13 +335,16 @@ def _execute(
     client: Any,
     progress: bool,
     desc: str,
+    series: tuple[str, ...] = (),
+    series_step: float | None = None,
 ) -> None:
     """Evaluate ``tasks`` and call ``on_done`` (in this thread) as each one finishes."""
     if not tasks:
         return
     bar = _progress_bar(len(tasks), progress, desc)
     try:
-        for key, record in _results(tasks, evaluate, vehicle, required, workers, client):
+        for key, record in _results(tasks, evaluate, vehicle, required, workers, client,
+                                    series, series_step):
             on_done(key, record)
             bar.update(1)
     finally:
@@ -218,13 +358,16 @@ def _results(
     required: tuple[str, ...],
     workers: int,
     client: Any,
+    series: tuple[str, ...] = (),
+    series_step: float | None = None,
 ) -> Iterator[tuple[TaskKey, RunRecord]]:
     if client is not None:
         from distributed import as_completed
 
         futures = {
             client.submit(
-                evaluate_run, evaluate, params, cycle, vehicle, required, pure=False
+                evaluate_run, evaluate, params, cycle, vehicle, required, series,
+                series_step, pure=False,
             ): key
             for key, params, cycle in tasks
         }
@@ -236,7 +379,8 @@ def _results(
         return
     if workers <= 1:
         for key, params, cycle in tasks:
-            yield key, evaluate_run(evaluate, params, cycle, vehicle, required)
+            yield key, evaluate_run(evaluate, params, cycle, vehicle, required, series,
+                                    series_step)
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -244,7 +388,8 @@ def _results(
     pool = ProcessPoolExecutor(max_workers=workers)
     try:
         futures = {
-            pool.submit(evaluate_run, evaluate, params, cycle, vehicle, required): key
+            pool.submit(evaluate_run, evaluate, params, cycle, vehicle, required, series,
+                        series_step): key
             for key, params, cycle in tasks
         }
         try:
@@ -310,8 +455,11 @@ def run_study(
     client : distributed.Client, optional
         An existing Dask client (takes precedence over ``scheduler`` and ``workers``).
     evaluate : callable, optional
-        ``evaluate(params, cycle_name, vehicle) -> {metric: value}``; default
-        :func:`simulate_metrics`. Must be picklable for pools and Dask.
+        ``evaluate(params, cycle_name, vehicle) -> {metric: value}`` or an
+        :class:`xarray.Dataset` (metrics: its numeric attributes; required when the study
+        archives time series); default :func:`simulate_metrics`, or
+        :func:`simulate_dataset` when ``[archive] timeseries`` is set. Must be picklable
+        for pools and Dask.
     progress : bool
         Show a tqdm progress bar on stderr (only when stderr is a terminal).
     restart : bool
@@ -358,8 +506,10 @@ def run_study(
     study.validate()
     defaults = resolve_known_paths(known_paths, study.vehicle)
     study.check(defaults, known_cycles)
+    series = tuple(study.archive.timeseries)
+    series_step = study.archive.timeseries_step
     if evaluate is None:
-        evaluate = simulate_metrics
+        evaluate = simulate_dataset if series else simulate_metrics
     out_path = Path(out_path)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudyError(f"workers: must be an integer >= 1, got {workers!r}")
@@ -413,7 +563,7 @@ def run_study(
 
         def execute(tasks: list, desc: str) -> None:
             _execute(tasks, evaluate, study.vehicle, required, on_done, workers, dask_client,
-                     progress, f"{study.name}: {desc}")
+                     progress, f"{study.name}: {desc}", series, series_step)
 
         for r in range(o.rounds):
             if r == 0:

@@ -32,6 +32,10 @@ experiments and the optimiser. Example::
     [optimizer]
     method = "sqp"
 
+    [archive]                    # optional
+    timeseries = ["speed", "soc", "h2_mass", "p_fc"]   # variables of simulate()'s dataset
+    timeseries_step = 1.0        # s; default: the simulation's output step
+
 With several cycles the objective is the weight-averaged objective expression over the
 cycles, and every constraint must hold on every cycle.
 
@@ -83,6 +87,7 @@ __all__ = [
     "Constraint",
     "DesignSpec",
     "OptimizerSpec",
+    "ArchiveSpec",
     "Study",
     "resolve_known_paths",
 ]
@@ -104,7 +109,8 @@ KNOWN_CYCLES = ("NEDC", "ECE15", "EUDC", "UDDS", "HWFET", "US06", "WLTC3a", "WLT
 #: Optimiser methods; ``"sqp"`` and ``"slsqp"`` both mean scipy's SLSQP.
 OPTIMIZER_METHODS = ("sqp", "slsqp")
 
-_TOP_KEYS = ("study", "variables", "fixed", "objective", "constraints", "design", "optimizer")
+_TOP_KEYS = ("study", "variables", "fixed", "objective", "constraints", "design", "optimizer",
+             "archive")
 _STUDY_KEYS = ("name", "vehicle", "cycles", "cycle", "description", "baseline")
 _CYCLE_KEYS = ("name", "weight")
 _VARIABLE_KEYS = ("min", "max", "integer", "levels")
@@ -112,6 +118,9 @@ _OBJECTIVE_KEYS = ("minimize", "maximize")
 _CONSTRAINT_KEYS = ("expr", "name")
 _DESIGN_KEYS = ("method", "model", "points", "seed", "levels", "starts", "replicates")
 _OPTIMIZER_KEYS = ("method", "starts", "maxiter", "ftol", "rounds", "shrink")
+_ARCHIVE_KEYS = ("timeseries", "timeseries_step")
+#: Characters a time-series name cannot contain (netCDF names; ``@`` separates the cycle).
+_SERIES_FORBIDDEN = ("/", "@")
 
 
 # --------------------------------------------------------------------------- expressions
@@ -454,6 +463,31 @@ class OptimizerSpec:
 
 
 @dataclass(frozen=True)
+class ArchiveSpec:
+    """What the archive holds beyond the metrics: optionally each run's time series.
+
+    Attributes
+    ----------
+    timeseries : tuple of str
+        Variables of the dataset :func:`fchv_dae.simulate` returns (``"speed"``,
+        ``"soc"``, ``"h2_mass"``, ``"p_fc"``, ... or a model path like ``"battery.v"``)
+        stored per run as ``ts_<name>@<cycle>[run, time_<cycle>]``. Default: none.
+    timeseries_step : float, optional
+        Resampling step [s] (linear interpolation; integer variables such as ``mode``
+        hold the previous value). Default: the simulation's output step, unresampled.
+        The metrics are always those of the simulation itself.
+
+    Examples
+    --------
+    >>> ArchiveSpec(("soc",), 2.0).timeseries
+    ('soc',)
+    """
+
+    timeseries: tuple[str, ...] = ()
+    timeseries_step: float | None = None
+
+
+@dataclass(frozen=True)
 class Study:
     """A complete study declaration.
 
@@ -492,6 +526,7 @@ class Study:
     optimizer: OptimizerSpec = field(default_factory=OptimizerSpec)
     description: str = ""
     baseline: bool = True
+    archive: ArchiveSpec = field(default_factory=ArchiveSpec)
     source_text: str | None = field(default=None, compare=False, repr=False)
 
     # ----------------------------------------------------------------- derived values
@@ -627,7 +662,55 @@ class Study:
         self._validate_optimizer()
         if not isinstance(self.baseline, bool):
             raise StudyError(f"study.baseline: must be true or false, got {self.baseline!r}")
+        self._validate_archive()
         return self
+
+    def _validate_archive(self) -> None:
+        a = self.archive
+        example = 'timeseries = ["speed", "soc", "h2_mass", "p_fc"]'
+        if not isinstance(a.timeseries, list | tuple):
+            raise StudyError(
+                f"archive.timeseries: expected a list of variable names, got "
+                f"{a.timeseries!r}; write for example {example}"
+            )
+        seen: set[str] = set()
+        for i, name in enumerate(a.timeseries):
+            if not isinstance(name, str):
+                raise StudyError(
+                    f"archive.timeseries[{i}]: {name!r} is not a string; give variable names "
+                    f"in quotes, for example {example}"
+                )
+            if not name.strip():
+                raise StudyError(
+                    f"archive.timeseries[{i}]: empty name; remove it or name a variable of "
+                    f"the simulation result (speed, soc, h2_mass, p_fc, battery.v, ...)"
+                )
+            if name != name.strip() or any(ch in name for ch in _SERIES_FORBIDDEN):
+                raise StudyError(
+                    f"archive.timeseries[{i}]: {name!r} cannot be a variable name (no "
+                    f"surrounding spaces, '/' or '@'); use a name such as \"soc\" or "
+                    f"\"battery.v\""
+                )
+            if name in seen:
+                raise StudyError(
+                    f"archive.timeseries: {name!r} is listed twice; list each variable once"
+                )
+            seen.add(name)
+        step = a.timeseries_step
+        if step is not None:
+            if isinstance(step, bool) or not isinstance(step, int | float) or not (
+                math.isfinite(step) and step > 0
+            ):
+                raise StudyError(
+                    f"archive.timeseries_step: must be a number of seconds > 0, got {step!r}; "
+                    f"for example timeseries_step = 1.0, or remove it for the simulation's "
+                    f"output step"
+                )
+            if not a.timeseries:
+                raise StudyError(
+                    f"archive.timeseries_step: given ({step}) but archive.timeseries lists no "
+                    f"variable; add {example} or remove timeseries_step"
+                )
 
     @staticmethod
     def _validate_variable(v: Variable) -> None:
@@ -928,6 +1011,18 @@ class Study:
         opt = _table(data, "optimizer", required=False)
         _check_keys(opt, _OPTIMIZER_KEYS, "[optimizer]")
         optimizer = OptimizerSpec(**dict(opt))
+        arc = _table(data, "archive", required=False)
+        _check_keys(arc, _ARCHIVE_KEYS, "[archive]")
+        series = arc.get("timeseries", [])
+        if not isinstance(series, list | tuple):
+            raise StudyError(
+                f"archive.timeseries: expected a list of variable names, got {series!r}; "
+                f'write for example timeseries = ["speed", "soc", "h2_mass", "p_fc"]'
+            )
+        step = arc.get("timeseries_step")
+        if isinstance(step, int) and not isinstance(step, bool):
+            step = float(step)
+        archive = ArchiveSpec(tuple(series), step)
 
         study = cls(
             name=st["name"],
@@ -941,6 +1036,7 @@ class Study:
             optimizer=optimizer,
             description=st.get("description", ""),
             baseline=st.get("baseline", True),
+            archive=archive,
             source_text=source_text,
         )
         return study.validate()
@@ -984,6 +1080,11 @@ class Study:
                             "ftol": o.ftol}
         if o.rounds != 1 or o.shrink != 0.5:  # (absent: archives of one-round studies resume)
             out["optimizer"].update(rounds=o.rounds, shrink=float(o.shrink))
+        a = self.archive
+        if a.timeseries or a.timeseries_step is not None:  # (absent: older archives resume)
+            out["archive"] = {"timeseries": list(a.timeseries)}
+            if a.timeseries_step is not None:
+                out["archive"]["timeseries_step"] = float(a.timeseries_step)
         return out
 
     def to_json(self) -> str:
@@ -1006,7 +1107,9 @@ class Study:
             for key, value in c.items():
                 lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
             lines.append("")
-        for table in ("design", "optimizer"):
+        for table in ("design", "optimizer", "archive"):
+            if table not in d:
+                continue
             lines.append(f"[{table}]")
             for key, value in d[table].items():
                 lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
