@@ -5,15 +5,22 @@ semi-explicit form: ``dx/dt = w`` with ``w = der(x)`` treated as an extra
 algebraic unknown, ``0 = F(w, x, z, ...)`` (index 1 when the structural check
 passes). Time inside one integrator call is scaled to ``tau`` in [0, 1]
 (``t = t0 + tau*h``) so a single integrator object serves every segment
-length; time-table inputs are linear on each segment (``u = u0 + du*(t-t0)``)
-because every table breakpoint is a segment boundary (a time event).
+length; time-table inputs are linear on each segment (``u = u_a + du*(t-a)``)
+because every table kink (a breakpoint where the slope changes, and the
+table's ends) is a segment boundary (a time event). Where the output times are
+uniform, one IDAS call returns up to ``SolverOptions.chunk`` of them (an
+integrator with an output grid, one per chunk length), and the guards are
+evaluated at every returned point in one mapped call; elsewhere one call
+reaches the next output time or segment end. A failed call is retried at half
+length before the run fails.
 
-Events: after each segment every enabled guard is checked for a sign change
+Events: after each step every enabled guard is checked for a sign change
 in its direction. CasADi's integrator has no robust event location for IDAS
 (its experimental zero-crossing support covers neither discrete conditions nor
 level-triggered cascades), so the crossing is bracketed and located by the
-Illinois variant of regula falsi (each trial re-integrates from the segment
-start), down to ``event_tol`` seconds. The bracket end on the firing side is
+Illinois variant of regula falsi (each trial integrates from the bracket's
+left end; bisection every 8th trial and on a guard flat at zero), down to
+``event_tol`` seconds. The bracket end on the firing side is
 kept, the actions are applied with pre-event values, the algebraic variables
 are re-initialised consistently by a Newton solve (CasADi rootfinder), and
 integration restarts there. scipy's ``brentq`` is not used because the state
