@@ -96,6 +96,13 @@ def compute_metrics(ds: xr.Dataset, params: dict) -> dict[str, float]:
         "n_events": int(ds.sizes.get("event", 0)),
     }
     out["delta_soc"] = out["soc_final"] - out["soc_initial"]
+    # sizing quantities, so that studies can constrain thresholds against them
+    # (the paper sets P_th <= FC nominal power: "fc_nominal_power_w - hcu_p_threshold_w")
+    for key, var in (("fc_nominal_power_w", "stack.p_nominal"), ("fc_max_power_w", "stack.p_max")):
+        if var in ds:
+            out[key] = float(ds[var].values[0])
+    if "hcu.p_threshold" in params:
+        out["hcu_p_threshold_w"] = float(params["hcu.p_threshold"])
     for k, v in terms.items():
         out[f"energy_{k}_J"] = v
     for k, v in mode_durations(ds).items():

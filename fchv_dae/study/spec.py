@@ -103,6 +103,16 @@ KNOWN_METRICS = (
     "trace_max_error_kmh",
     "energy_balance_error",
     "n_events",
+    "delta_soc",
+    "fc_nominal_power_w",
+    "fc_max_power_w",
+    "hcu_p_threshold_w",
+    "time_in_Start_s",
+    "time_in_Accel_FCBat_s",
+    "time_in_Cruise_s",
+    "time_in_RE_Brake_s",
+    "time_in_Power_FC_s",
+    "time_in_Pause_s",
 )
 #: Cycle names of the cycle registry (used for suggestions).
 KNOWN_CYCLES = ("NEDC", "ECE15", "EUDC", "UDDS", "HWFET", "US06", "WLTC3a", "WLTC3b")

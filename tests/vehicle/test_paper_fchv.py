@@ -43,6 +43,15 @@ def test_nedc_defaults(nedc):
     assert set(nedc["event_to"].values) >= {"Start", "Cruise", "RE_Brake", "Pause"}
 
 
+def test_metrics_known_to_studies_are_reported(nedc):
+    from fchv_dae.study.spec import KNOWN_METRICS
+
+    assert set(KNOWN_METRICS) <= set(nedc.attrs)
+    # sizing metrics: N v_nom_cell i_nom = 117 x (45/65 V) x 133.3 A; P_th as set
+    assert nedc.attrs["fc_nominal_power_w"] == pytest.approx(117 * 45 / 65 * 133.3, rel=1e-12)
+    assert nedc.attrs["hcu_p_threshold_w"] == 8000.0
+
+
 def test_nedc_outputs_and_netcdf(nedc, tmp_path):
     for name in ("speed", "speed_ref", "ap", "mode", "soc", "p_request", "p_fc", "p_batt",
                  "p_motor", "p_friction_brake", "i_fc", "v_fc", "v_batt", "h2_mass"):
