@@ -60,7 +60,8 @@ def test_paper_study_contents():
         "hcu.ap_threshold", "hcu.v_threshold", "hcu.p_threshold", "stack.n_cells",
     ]
     assert s.n_points == 30 and s.n_terms == 15 and s.design.seed == 1
-    assert s.response_metrics == ["h2_consumed_g", "soc_final", "soc_initial"]
+    assert s.response_metrics == ["h2_consumed_g", "soc_final", "soc_initial",
+                                  "fc_nominal_power_w", "hcu_p_threshold_w"]
     m = Study.from_toml(ROOT / "studies" / "stack_sizing_multicycle.toml")
     assert m.weights == pytest.approx({"NEDC": 0.4, "UDDS": 0.3, "WLTC3b": 0.3})
     assert m.objective.expr == "h2_g_per_100km"
