@@ -6,16 +6,16 @@ import sympy as sp
 
 import fchv_dae as fd
 from fchv_dae import cli
-from fchv_dae.components.battery import Battery
 from fchv_dae.components.electrical import (
     Capacitor,
-    ConstantCurrent,
     ConstantVoltage,
     Ground,
     Resistor,
 )
 from fchv_dae.core import System, der, flatten
 from fchv_dae.inspect import Report, path_latex
+
+from ..components.test_equations import bench  # battery + 1.3 A load + ground
 
 # The paper vehicle as assembled in fchv_dae.vehicles.paper_fchv(). These are a
 # regression reference: a change of the model that alters them must update them
@@ -68,13 +68,6 @@ def test_structure_text_lists_matching_and_blocks(paper_report):
     targets = [u for b in paper_report.blocks() for u in b["unknowns"]]
     assert len(targets) == len(set(targets)) == 90
     assert "der(battery.it)" in targets
-
-
-def bench():
-    s = System("b", battery=Battery(soc0=1.0), load=ConstantCurrent(I=1.3), gnd=Ground())
-    s.connect(s.battery.p, s.load.p)
-    s.connect(s.battery.n, s.load.n, s.gnd.p)
-    return s
 
 
 def test_battery_latex_equals_sympy_latex_of_component_expressions():
