@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
+from .files import atomic_write
 from .hcu import MODES
 
 
@@ -53,13 +52,4 @@ def plot_simulation(ds, path) -> None:
 def save_figure(fig, path, **kwargs) -> None:
     """``fig.savefig`` through a temporary file in the same folder, then a rename:
     an interrupted write never leaves a truncated image under ``path``."""
-    path = os.fspath(path)
-    root, ext = os.path.splitext(path)
-    tmp = f"{root}.tmp{ext or '.png'}"
-    try:
-        fig.savefig(tmp, **kwargs)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    atomic_write(path, lambda tmp: fig.savefig(tmp, **kwargs))

@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 
 from .. import __version__
+from ..files import atomic_write
 
 
 def _cf_units(unit: str) -> str:
@@ -100,20 +101,7 @@ def _casadi_version() -> str:
 
 def save_netcdf(ds: xr.Dataset, path) -> None:
     """Write ``ds`` to ``path`` atomically (temporary file, then rename)."""
-    import os
-    import tempfile
-
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(suffix=".nc.tmp", dir=folder)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
 
 
 def _all_parameters(model, p) -> dict[str, float]:

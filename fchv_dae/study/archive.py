@@ -64,8 +64,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,6 +73,7 @@ import numpy as np
 import xarray as xr
 
 from fchv_dae.errors import StudyError
+from fchv_dae.files import atomic_write
 from fchv_dae.study.doe import PolynomialModel, to_coded
 from fchv_dae.study.spec import KNOWN_METRICS
 
@@ -808,18 +807,12 @@ def write_archive(ds: xr.Dataset, path: str | Path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
+
+    def write(tmp):
         with _local_io():
             ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-        _fsync_file(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+
+    atomic_write(path, write, fsync=True)
     return path
 
 
@@ -835,25 +828,6 @@ def _local_io() -> contextlib.AbstractContextManager:
     except ImportError:  # pragma: no cover - dask is a dependency
         return contextlib.nullcontext()
     return dask.config.set(scheduler="synchronous")
-
-
-def _fsync_file(path: Path) -> None:
-    with open(path, "rb+") as fh:
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
 
 
 def load_archive(path: str | Path) -> xr.Dataset:

@@ -298,12 +298,12 @@ def test_failed_write_leaves_the_previous_archive_intact(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["atomic.nc"]  # no temp files left
     assert load_archive(out).attrs["stage"] == "complete"
 
-    import fchv_dae.study.archive as archive
+    import fchv_dae.files as files
 
     def broken_fsync(path):
         raise OSError("I/O error")
 
-    monkeypatch.setattr(archive, "_fsync_file", broken_fsync)
+    monkeypatch.setattr(files, "_fsync_file", broken_fsync)
     with pytest.raises(OSError, match="I/O error"):
         write_archive(xr.Dataset({"x": ("i", [1.0])}), out)
     assert out.read_bytes() == before

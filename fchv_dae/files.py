@@ -1,0 +1,55 @@
+"""Atomic file writing: no interrupted write ever leaves a truncated file under
+the requested name, and a good file it would replace stays until the new one is
+complete."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+
+
+def atomic_write(path, write: Callable[[str], object], fsync: bool = False) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``.
+
+    The temporary file is in the same folder (so the rename is atomic) and keeps
+    ``path``'s extension (writers that infer the format from it, like matplotlib,
+    still work). It is removed if ``write`` fails. With ``fsync`` the file and
+    then the folder are flushed to disk, so a crash right after the rename
+    cannot lose it either.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    root, ext = os.path.splitext(os.path.basename(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{root}.", suffix=f".tmp{ext}", dir=folder)
+    os.close(fd)
+    try:
+        write(tmp)
+        if fsync:
+            _fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    if fsync:
+        _fsync_dir(folder)
+
+
+def _fsync_file(path: str) -> None:
+    with open(path, "rb+") as fh:
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _fsync_dir(folder: str) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
