@@ -228,16 +228,8 @@ class CompiledModel:
         self.out_fun = ca.Function("outputs", args, [ca.vertcat(*[ca.vec(o) for o in outs])])
         # derived parameters (bind()): values from the free parameters
         self.derived_names = list(fs.derived)
-        dsub = {sp.Symbol(k): v for k, v in fs.derived.items()}
-        resolved = []
-        self._derived_sources: dict[str, set[str]] = {}
-        for n in self.derived_names:
-            e = dsub[sp.Symbol(n)]
-            while e.free_symbols & set(dsub):
-                e = e.xreplace(dsub)
-            self._derived_sources[n] = {s.name for s in e.free_symbols}  # free ones only
-            resolved.append(tr(e))
-        self.derived_fun = ca.Function("derived", [p], [ca.vertcat(*resolved)
+        resolved = [fs.derived_resolved[n] for n in self.derived_names]
+        self.derived_fun = ca.Function("derived", [p], [ca.vertcat(*map(tr, resolved))
                                                         if resolved else ca.SX(0, 1)])
         # start values of states (expressions of parameters)
         self.start_fun = ca.Function("start", [p], [ca.vertcat(
@@ -255,7 +247,8 @@ class CompiledModel:
         for k, v in (params or {}).items():
             if k in self.flat.derived:
                 expr = self.flat.derived[k]
-                src = ", ".join(sorted(self._derived_sources[k]))
+                src = ", ".join(sorted(s.name for s in
+                                       self.flat.derived_resolved[k].free_symbols))
                 raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
                                      f"set {src} instead")
             if k not in vals:
@@ -499,7 +492,7 @@ class CompiledModel:
                     return u_a + du * (tt - a)
 
                 while tc < b - 1e-14 * max(1.0, abs(b)):
-                    uc = u_a + du * (tc - a)
+                    uc = u_at(tc)
                     if g_known is None:
                         g0, en = self._guards_en(x, zz, p, d, uc, du, tc)
                     else:
@@ -549,7 +542,7 @@ class CompiledModel:
                                         f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p,
                                         uc, du)
                     t1 = target if h == target - tc else tc + h
-                    g1 = self._guards(x1, zz1, p, d, u_a + du * (t1 - a), du, t1)
+                    g1 = self._guards(x1, zz1, p, d, u_at(t1), du, t1)
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
                         tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)

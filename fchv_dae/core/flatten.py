@@ -136,6 +136,8 @@ class FlatSystem:
     redundant: list[FlatEquation] = field(default_factory=list)
     #: parameters defined from others by ``bind()``: name -> expression as declared
     derived: dict[str, sp.Basic] = field(default_factory=dict)
+    #: the same in free parameters only (chains of bindings resolved)
+    derived_resolved: dict[str, sp.Basic] = field(default_factory=dict)
     structure: object = None
 
     # convenience -------------------------------------------------------
@@ -509,6 +511,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
         events=events, assigns=assigns, start=start, guess=guess,
         connection_sets=conn_sets, component_paths=[c.path for c in comps],
         redundant=redundant, derived=derived,
+        derived_resolved={k.name: v for k, v in derived_sub.items()},
     )
     from .structure import analyse
 
