@@ -36,13 +36,14 @@ class Report:
         self.mode = mode
         self._eqs = list(flat.original_equations)
         if mode is not None:
-            from .hcu import MODE_LABELS
-
-            key = mode if mode in MODE_LABELS else mode.capitalize()
-            if key not in MODE_LABELS:
-                raise ValueError(f"unknown mode {mode!r}; modes: {', '.join(MODE_LABELS)}")
-            rep = {sp.Symbol(n): MODE_LABELS[key] for n in flat.discretes
-                   if n.endswith(".mode")}
+            # the controller's modes: the discrete declared with role "mode"
+            (mvar,) = [n for n in flat.discretes if flat.info[n].role == "mode"] or [None]
+            labels = {str(v): k for k, v in (flat.info[mvar].labels if mvar else {}).items()}
+            match = {k.lower(): k for k in labels}.get(str(mode).lower())
+            if match is None:
+                raise ValueError(f"unknown mode {mode!r}; modes: "
+                                 f"{', '.join(labels) or '(this model declares none)'}")
+            rep = {sp.Symbol(mvar): labels[match]}
             self._eqs = [type(e)(sp.piecewise_fold(e.lhs.xreplace(rep)),
                                  sp.piecewise_fold(e.rhs.xreplace(rep)), e.origin)
                          for e in self._eqs]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from .files import atomic_write
-from .hcu import MODES
 
 
 def plot_simulation(ds, path) -> None:
@@ -28,8 +27,11 @@ def plot_simulation(ds, path) -> None:
     ax[1].axhline(0, color="0.6", lw=0.8)
     ax[1].set_ylabel("AP [-]")
     ax[2].step(t, ds["mode"], where="post", color="C2")
-    ax[2].set_yticks(list(MODES), [MODES[k] for k in MODES])
-    ax[2].set_ylabel("HCU mode")
+    flags = ds["mode"].attrs
+    if "flag_values" in flags:  # the controller's own mode names
+        ax[2].set_yticks([int(v) for v in np.atleast_1d(flags["flag_values"])],
+                         str(flags["flag_meanings"]).split())
+    ax[2].set_ylabel("mode")
     ax[3].plot(t, ds["p_fc"] / 1e3, label="FC stack")
     ax[3].plot(t, ds["p_batt"] / 1e3, label="battery")
     ax[3].plot(t, ds["p_motor"] / 1e3, label="motor (electrical)")

@@ -16,6 +16,7 @@ import xarray as xr
 
 from . import __version__
 from .core import SolverOptions, cached_model
+from .core.component import check_assertions
 from .errors import ParameterError
 from .metrics import compute_metrics
 from .vehicles import resolve_path
@@ -26,57 +27,62 @@ from .vehicles import resolve_path
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
 VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6)
 
-#: Friendly names: dataset variable -> (model variable, long name)
-FRIENDLY = {
-    "speed": ("body.v", "vehicle speed"),
-    "speed_ref": ("driver.v_ref", "drive schedule speed"),
-    "ap": ("driver.ap", "accelerator/decelerator pedal AP"),
-    "mode": ("hcu.mode", "HCU operating mode"),
-    "soc": ("battery.soc", "battery state of charge"),
-    "p_request": ("hcu.p_request", "request power T_ref * w_motor"),
-    "p_fc": ("stack.p_elec", "fuel-cell stack electrical power"),
-    "p_batt": ("battery.p_elec", "battery terminal power (> 0 discharging)"),
-    "p_motor": ("motor.p_elec", "motor electrical power from the bus"),
-    "i_fc": ("stack.i", "stack current"),
-    "v_fc": ("stack.v", "stack voltage"),
-    "v_batt": ("battery.v", "battery terminal voltage"),
-    "h2_mass": ("stack.h2_mass", "hydrogen consumed"),
-    "distance": ("body.distance", "distance travelled"),
-}
-
-
-def check_params(model, params: dict | None) -> tuple[dict[str, float], dict[str, float]]:
+def check_params(model, params: dict | None, system=None
+                 ) -> tuple[dict[str, float], dict[str, float]]:
     """Resolve paths and check values; raises ParameterError naming the field.
 
-    Returns the user's overrides by model path and the value of every parameter.
+    Names, numbers and finiteness first, then each parameter's declared bounds and
+    integrality, then the components' own assertions (``Component.assertions``)
+    of ``system``. Returns the user's overrides by model path and the value of
+    every parameter.
     """
     out = {resolve_path(k): v for k, v in (params or {}).items()}
-    # names, numbers, finiteness; the specific checks below come before the bounds
     merged = model.parameter_values(out, check_bounds=False)
     out = {k: merged[k] for k in out}
-    if merged.get("stack.n_cells", 1) <= 0 or merged.get("stack.n_cells", 1) != round(
-            merged.get("stack.n_cells", 1)):
-        raise ParameterError(f"stack.n_cells = {merged['stack.n_cells']} must be a positive "
-                             "integer")
-    for key in ("battery.soc0", "hcu.soc_low", "hcu.soc_high", "hcu.soc_target"):
-        if key in merged and not 0.0 <= merged[key] <= 1.0:
-            raise ParameterError(f"{key} = {merged[key]} must be a fraction in [0, 1] "
-                                 "(70 % is 0.7)")
-    if merged.get("hcu.soc_low", 0) >= merged.get("hcu.soc_high", 1):
-        raise ParameterError(f"hcu.soc_low = {merged['hcu.soc_low']} must be below "
-                             f"hcu.soc_high = {merged['hcu.soc_high']}")
-    if not 0.0 < merged.get("hcu.ap_threshold", 0.3) < 1.0:
-        raise ParameterError(f"hcu.ap_threshold = {merged['hcu.ap_threshold']} must lie in "
-                             "(0, 1)")
-    for key in ("hcu.v_threshold", "hcu.p_threshold"):
-        if merged.get(key, 0.0) < 0:
-            raise ParameterError(f"{key} = {merged[key]} must be >= 0")
-    if merged.get("hcu.p_threshold", 0) > merged.get("stack.n_cells", 117) * merged.get(
-            "stack.v_max_cell", 1) * merged.get("stack.i_max", 1):
-        raise ParameterError("hcu.p_threshold is above the stack's maximum power; the paper "
-                             "sets P_th <= FC nominal power")
     model.check_bounds(out)
+    model.check_bounds({k: merged[k] for k in model.derived_names})
+    if system is not None:
+        check_assertions(system, merged)
     return out, merged
+
+
+def role_variables(ds: xr.Dataset) -> dict[str, xr.DataArray]:
+    """The dataset variables named by their declared roles (``soc``, ``speed``, ``mode``
+    ...): one variable per role, or the sum where the role is declared
+    ``combine="sum"`` (friction braking power of every wheel)."""
+    groups: dict[str, list[str]] = {}
+    for name, var in ds.data_vars.items():
+        role = var.attrs.get("role")
+        if role and role != name:
+            groups.setdefault(role, []).append(name)
+    out = {}
+    for role, names in groups.items():
+        first = ds[names[0]]
+        if len(names) > 1 and first.attrs.get("combine") != "sum":
+            continue  # ambiguous role: keep the variables under their paths only
+        da = sum((ds[n] for n in names[1:]), first.copy())
+        da.attrs = {k: v for k, v in first.attrs.items() if k not in ("role", "combine")}
+        if len(names) > 1:
+            da.attrs["long_name"] = f"{first.attrs.get('long_name', role)} (sum over " \
+                                    f"{', '.join(names)})"
+        else:
+            da.attrs["source"] = names[0]
+        out[role] = da
+    return out
+
+
+def _cycle_inputs(model, cycle) -> dict:
+    """The cycle's tables for the inputs that declare their role (speed_ref, grade)."""
+    tables = {"speed_ref": (cycle.time, cycle.speed), "grade": (cycle.time, cycle.grade)}
+    out = {}
+    for name in model.u_names:
+        role = model.flat.info[name].role
+        if role in tables:
+            out[name] = tables[role]
+    if "speed_ref" not in {model.flat.info[n].role for n in out}:
+        raise ParameterError("the vehicle has no input declared with role 'speed_ref' "
+                             "(the drive schedule); declare one on the driver")
+    return out
 
 
 def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.0,
@@ -102,22 +108,14 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         raise ParameterError(f"output_step = {output_step} must be a positive number of "
                              "seconds")
     model = cached_model(vehicle, options or VEHICLE_OPTIONS)
-    p, pv = check_params(model, params)
+    p, pv = check_params(model, params, vehicle)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
-    ds = model.simulate(t, params=p, inputs={"driver.v_ref": (cycle.time, cycle.speed),
-                                             "body.grade": (cycle.time, cycle.grade)})
-    extra = {}
-    for name, (src, long) in FRIENDLY.items():
-        extra[name] = ds[src].copy()
-        extra[name].attrs["long_name"] = long
-    extra["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
-        ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
-    extra["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
-    ds = ds.assign(extra)  # one merge: item-by-item assignment re-merges every time
-    metrics = compute_metrics(ds, pv)
+    ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle))
+    ds = ds.assign(role_variables(ds))  # one merge: item-by-item assignment re-merges
+    metrics = compute_metrics(ds, pv, vehicle)
     ds.attrs.update(metrics)
     ds.attrs.update({
         "cycle": cycle.name,

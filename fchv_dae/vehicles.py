@@ -26,7 +26,8 @@ from .components.motor import PMSM
 from .components.vehicle import VehicleBody, Wheel
 from .core import System
 from .errors import ParameterError
-from .hcu import HybridControlUnit
+from .hcu import EnergyController
+from .hcu import get as controller_class
 
 #: synonyms accepted in parameter paths
 PATH_SYNONYMS = {"vehicle.": "body."}
@@ -34,16 +35,23 @@ PATH_SYNONYMS = {"vehicle.": "body."}
 
 class FCHV(System):
     """Fuel-cell hybrid vehicle: stack + one-way DC/DC, battery + two-way DC/DC on a
-    500 V bus, PMSM, variable-ratio gear, differential, two wheels, body, driver, HCU.
-
-    The glue equation below gives the driver the traction available at the
-    wheels, ``T_avail(w_m) * ratio / re`` (HCU envelope, power and traction limits;
-    the denominator of AP, paper eq. 8).
+    500 V bus, PMSM, variable-ratio gear, differential, two wheels, body, driver and
+    an energy-management controller (any :class:`~fchv_dae.hcu.EnergyController`).
     """
 
-    def equations(self):
-        return [sp.Eq(self.driver.f_drive_max.u,
-                      self.hcu.t_avail * self.gear.ratio / self.wheel_f.re)]
+    @property
+    def controller(self) -> EnergyController:
+        """The vehicle's energy-management controller component."""
+        (ctrl,) = [c for c in self.children.values() if isinstance(c, EnergyController)]
+        return ctrl
+
+    def assertions(self):
+        return self.controller.stack_assertions(self.stack)
+
+    def expected_ranges(self) -> dict:
+        """End-of-run ranges (sympy of parameters) the metrics check: the final SOC
+        within the controller's window."""
+        return {"soc_final": self.controller.soc_window()}
 
     def parameter_table(self) -> list[dict]:
         """Every parameter: path, default, unit, description, bounds."""
@@ -81,8 +89,31 @@ def resolve_path(path: str) -> str:
     return path
 
 
-def paper_fchv(n_cells: int = 117) -> FCHV:
-    """The paper's FCHV (Table 1, Table 2, Fig. 9) with the spec's defaults."""
+def _controller(controller) -> EnergyController:
+    if isinstance(controller, EnergyController):
+        if controller._parent is not None:
+            raise ParameterError("controller: this controller instance is already part of a "
+                                 "vehicle; pass a new instance (or its name)")
+        return controller
+    if isinstance(controller, str):
+        return controller_class(controller)()
+    if isinstance(controller, type) and issubclass(controller, EnergyController):
+        return controller()
+    raise ParameterError(f"controller = {controller!r}: give a registered name "
+                         "(fchv controllers), an EnergyController subclass or an instance")
+
+
+def paper_fchv(n_cells: int = 117, controller="hcu") -> FCHV:
+    """The paper's FCHV (Table 1, Table 2, Fig. 9).
+
+    ``controller``: a registered name (``"hcu"``, the paper's HCU, default;
+    ``"ecms"``; see ``fchv controllers``), an
+    :class:`~fchv_dae.hcu.EnergyController` subclass or instance. Its parameters
+    are reached under its registered name (``hcu.ap_threshold``,
+    ``ecms.s0``), or ``controller.`` for an unregistered one.
+    """
+    ctrl = _controller(controller)
+    cname = type(ctrl).controller_name or "controller"
     v = FCHV(
         "paper_fchv",
         stack=FuelCellStack.paper(n_cells=n_cells),
@@ -96,11 +127,11 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
         wheel_r=Wheel(),
         body=VehicleBody(),
         driver=Driver(),
-        hcu=HybridControlUnit(),
         gnd_fc=Ground(),
         gnd_batt=Ground(),
         gnd_bus=Ground(),
     )
+    v.add(cname, ctrl)
     c = v.connect
     # electrical: two low-side circuits and the 500 V bus
     c(v.stack.p, v.fc_conv.lp)
@@ -115,44 +146,54 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
     c(v.diff.flange_1, v.wheel_f.flange)
     c(v.diff.flange_2, v.wheel_r.flange)
     c(v.wheel_f.body, v.wheel_r.body, v.body.body)
-    # signals
-    c(v.body.speed_out, v.gear.speed, v.hcu.speed, v.driver.speed)
+    # signals: the controller interface (fchv_dae.hcu.interface)
+    c(v.body.speed_out, v.gear.speed, ctrl.speed, v.driver.speed)
     c(v.body.fz_out, v.wheel_f.fz, v.wheel_r.fz)
-    c(v.battery.soc_out, v.hcu.soc)
-    c(v.motor.t_max_out, v.hcu.t_max)
-    c(v.motor.p_elec_out, v.hcu.p_motor)
-    c(v.motor.w_out, v.hcu.w_motor)
-    c(v.gear.ratio_out, v.hcu.ratio)
-    c(v.stack.p_nominal_out, v.hcu.p_fc_nominal)
-    c(v.stack.p_max_out, v.hcu.p_fc_max)
-    c(v.driver.ap_out, v.hcu.ap)
-    c(v.hcu.tau_ref_out, v.motor.tau_ref)
-    c(v.hcu.brake_out, v.wheel_f.brake, v.wheel_r.brake)
-    c(v.hcu.p_fc_ref_out, v.fc_conv.p_ref)
-    c(v.hcu.motor_enable_out, v.motor.enable)
-    c(v.battery.p_dis_max_out, v.hcu.p_batt_avail)
-    c(v.hcu.p_dc_max_out, v.motor.p_dc_max)
-    # the driver's and the HCU's copies of vehicle data follow the vehicle
+    c(v.driver.ap_out, ctrl.ap)
+    c(v.battery.soc_out, ctrl.soc)
+    c(v.battery.p_dis_max_out, ctrl.p_batt_dis)
+    c(v.battery.p_chg_max_out, ctrl.p_batt_chg)
+    c(v.motor.t_max_out, ctrl.t_max)
+    c(v.motor.p_elec_out, ctrl.p_motor)
+    c(v.motor.w_out, ctrl.w_motor)
+    c(v.gear.ratio_out, ctrl.ratio)
+    c(v.stack.p_nominal_out, ctrl.p_fc_nominal)
+    c(v.stack.p_max_out, ctrl.p_fc_max)
+    c(v.stack.e_oc_out, ctrl.fc_e_oc)
+    c(v.stack.tafel_out, ctrl.fc_tafel)
+    c(v.stack.i0_out, ctrl.fc_i0)
+    c(v.stack.r_out, ctrl.fc_r)
+    c(v.stack.v_lhv_out, ctrl.fc_v_lhv)
+    c(ctrl.tau_ref_out, v.motor.tau_ref)
+    c(ctrl.brake_out, v.wheel_f.brake, v.wheel_r.brake)
+    c(ctrl.p_fc_ref_out, v.fc_conv.p_ref)
+    c(ctrl.motor_enable_out, v.motor.enable)
+    c(ctrl.p_dc_max_out, v.motor.p_dc_max)
+    c(ctrl.f_drive_max_out, v.driver.f_drive_max)
+    # the driver's and the controller's copies of vehicle data follow the vehicle
     # (exact relations: the same formulas gave their documented defaults)
     b = v.bind
     b(v.driver.m_est, v.body.mass + (v.wheel_f.Iw + v.wheel_r.Iw) / v.wheel_f.re ** 2)
     b(v.driver.c_aero_est, v.body.cd * v.body.area * v.body.rho / 2)
     b(v.driver.f_roll_est, v.body.crr * v.body.mass * v.body.g)
-    b(v.hcu.wheel_radius, v.wheel_f.re)
-    b(v.hcu.brake_torque_max, v.driver.f_brake_max * v.wheel_f.re)
-    b(v.hcu.eta_batt_path, v.batt_conv.eta)
+    b(ctrl.wheel_radius, v.wheel_f.re)
+    b(ctrl.brake_torque_max, v.driver.f_brake_max * v.wheel_f.re)
+    b(ctrl.eta_batt_path, v.batt_conv.eta)
+    b(ctrl.eta_fc_path, v.fc_conv.eta)
     return v
 
 
 _REGISTRY = {"paper_fchv": paper_fchv}
 
 
-def get(name: str) -> FCHV:
-    """A new vehicle by name (``"paper_fchv"``)."""
+def get(name: str, **options) -> FCHV:
+    """A new vehicle by name (``"paper_fchv"``); ``options`` go to its builder
+    (``controller="ecms"``)."""
     try:
-        return _REGISTRY[name.lower()]()
+        build = _REGISTRY[name.lower()]
     except KeyError:
         raise ParameterError(f"unknown vehicle {name!r}; known: {sorted(_REGISTRY)}") from None
+    return build(**options)
 
 
 def names() -> list[str]:

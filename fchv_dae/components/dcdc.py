@@ -31,7 +31,7 @@ class _TwoSided(Component):
     p_low = Variable(0.0, "W", "low-side power (into the converter)")
     p_high = Variable(0.0, "W", "high-side power (out to the bus)")
     p_loss = Variable(0.0, "W", "conversion loss p_low - p_high")
-    e_loss = Variable(0.0, "J", "conversion loss energy")
+    e_loss = Variable(0.0, "J", "conversion loss energy", energy="loss")
 
     def equations(self):
         return [

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Component, Flange, Parameter, Port, RealSignal, Variable
+from ..core import Component, Constant, Flange, Parameter, Port, RealSignal, Variable
 
 
 class VariableRatioGear(Component):
@@ -30,7 +30,7 @@ class VariableRatioGear(Component):
     ratio_slope = Parameter(1 / 30, "h/km", "ratio decrease per km/h (paper Fig. 7)")
     ratio_min = Parameter(0.5, "1", "lower limit of the ratio above 135 km/h (choice)",
                           bounds=(1e-3, None))
-    kmh_per_mps = Parameter(3.6, "(km/h)/(m/s)", "unit conversion")
+    kmh_per_mps = Constant(3.6, "(km/h)/(m/s)", "unit conversion")
 
     ratio = Variable(5.0, "1", "gear ratio w_a/w_b")
 

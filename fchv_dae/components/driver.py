@@ -40,7 +40,7 @@ class Driver(Component):
     speed = Port(RealSignal, "measured vehicle speed [m/s]")
     f_drive_max = Port(RealSignal, "available traction force at the wheels [N]")
     ap_out = Port(RealSignal, "accelerator/decelerator pedal AP [-]")
-    v_ref = Input(unit="m/s", description="drive schedule speed")
+    v_ref = Input(unit="m/s", description="drive schedule speed", role="speed_ref")
 
     kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0, None))
     ki = Parameter(711.0, "N/m", "integral gain (kp/2 s; choice)", bounds=(0, None))
@@ -63,7 +63,7 @@ class Driver(Component):
     f_ff = Variable(0.0, "N", "feed-forward force")
     f_demand = Variable(0.0, "N", "force demand before saturation")
     f_sat = Variable(0.0, "N", "saturated force demand")
-    ap = Variable(0.0, "1", "pedal AP")
+    ap = Variable(0.0, "1", "pedal AP (accelerator > 0, decelerator < 0)", role="ap")
 
     def equations(self):
         vr = self.v_ref

@@ -26,7 +26,9 @@ voltage at zero current is E_oc without a logarithm of zero.
 Connectors: p, n (Pin; current delivered out of p). States: v_act [V],
 h2_mass [kg], e_h2 [J] (LHV energy of the hydrogen reacted), e_loss [J].
 Signals out: p_nominal [W], p_max [W] (datasheet nominal and maximum power
-scaled to N cells).
+scaled to N cells) and, for model-based controllers, the static polarisation
+curve ``V(i) = E_oc - N A ln(i/i0) - N r_cell i`` (e_oc, tafel, i0, r) and the
+hydrogen LHV power per ampere ``N dH0/(2F)`` [V].
 """
 
 from __future__ import annotations
@@ -35,7 +37,17 @@ import math
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import (
+    POSITIVE,
+    Component,
+    Constant,
+    Parameter,
+    Pin,
+    Port,
+    RealSignal,
+    Variable,
+    der,
+)
 
 F_FARADAY = 96485.0  # C/mol (spec section 2)
 R_GAS = 8.3145  # J/(mol K)
@@ -87,8 +99,14 @@ class FuelCellStack(Component):
     n = Port(Pin, "negative terminal")
     p_nominal_out = Port(RealSignal, "nominal electrical power [W]")
     p_max_out = Port(RealSignal, "maximum electrical power [W]")
+    e_oc_out = Port(RealSignal, "open-circuit voltage E_oc [V] (static curve, for controllers)")
+    tafel_out = Port(RealSignal, "Tafel slope N*A [V] (static curve)")
+    i0_out = Port(RealSignal, "exchange current i0 [A] (static curve)")
+    r_out = Port(RealSignal, "ohmic resistance N*r_cell [ohm] (static curve)")
+    v_lhv_out = Port(RealSignal, "hydrogen LHV power per ampere N dH0/(2F) [V]")
 
-    n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000))
+    n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000),
+                        integer=True)
     # per-cell calibration (datasheet form), from the 65-cell preset
     r_cell = Parameter(0.07833 / 65, "ohm", "ohmic resistance per cell (preset R_ohm/65)",
                        bounds=(0.0, None))
@@ -114,27 +132,29 @@ class FuelCellStack(Component):
     kc = Parameter(1.0, "1", "voltage constant at nominal conditions (calibrated)")
     alpha = Parameter(0.5, "1", "charge transfer coefficient (calibrated)", bounds=POSITIVE)
     dG = Parameter(0.0, "J/mol", "activation energy barrier (calibrated)")
-    F = Parameter(F_FARADAY, "C/mol", "Faraday constant", bounds=POSITIVE)
-    R = Parameter(R_GAS, "J/(mol*K)", "gas constant", bounds=POSITIVE)
-    k_B = Parameter(K_BOLTZMANN, "J/K", "Boltzmann constant", bounds=POSITIVE)
-    h_P = Parameter(H_PLANCK, "J*s", "Planck constant", bounds=POSITIVE)
-    dH0 = Parameter(DH0_LHV, "J/mol", "H2 lower heating value", bounds=POSITIVE)
-    M_H2 = Parameter(M_H2, "kg/mol", "molar mass of H2", bounds=POSITIVE)
+    F = Constant(F_FARADAY, "C/mol", "Faraday constant")
+    R = Constant(R_GAS, "J/(mol*K)", "gas constant")
+    k_B = Constant(K_BOLTZMANN, "J/K", "Boltzmann constant")
+    h_P = Constant(H_PLANCK, "J*s", "Planck constant")
+    dH0 = Constant(DH0_LHV, "J/mol", "H2 lower heating value")
+    M_H2 = Constant(M_H2, "kg/mol", "molar mass of H2")
 
-    i = Variable(0.0, "A", "stack current delivered")
-    v = Variable(65.0, "V", "stack voltage V_fc")
+    i = Variable(0.0, "A", "stack current delivered", role="i_fc")
+    v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc")
     v_act = Variable(0.0, "V", "activation voltage (first-order lag, Td/3)")
     e_oc = Variable(65.0, "V", "open-circuit voltage E_oc")
     tafel = Variable(1.56, "V", "stack Tafel slope N*A")
     i0 = Variable(0.29, "A", "exchange current i0")
-    p_elec = Variable(0.0, "W", "electrical power V_fc*i")
+    p_elec = Variable(0.0, "W", "electrical power V_fc*i", role="p_fc")
     n_h2 = Variable(0.0, "mol/s", "hydrogen reacted N*i/(2F)")
-    h2_mass = Variable(0.0, "kg", "hydrogen consumed (integral of N*i*M_H2/(2F))")
-    e_h2 = Variable(0.0, "J", "LHV energy of the hydrogen consumed")
-    e_loss = Variable(0.0, "J", "stack losses (LHV in - electrical out)")
+    h2_mass = Variable(0.0, "kg", "hydrogen consumed (integral of N*i*M_H2/(2F))",
+                       role="h2_mass", combine="sum")
+    e_h2 = Variable(0.0, "J", "LHV energy of the hydrogen consumed", energy="supply")
+    e_loss = Variable(0.0, "J", "stack losses (LHV in - electrical out)", energy="loss")
     efficiency = Variable(0.5, "1", "stack efficiency (LHV) 2F V_fc/(N dH0)")
-    p_nominal = Variable(6000.0, "W", "nominal power N*v_nom_cell*i_nom")
-    p_max = Variable(8000.0, "W", "maximum power N*v_max_cell*i_max")
+    p_nominal = Variable(6000.0, "W", "nominal power N*v_nom_cell*i_nom",
+                         metric="fc_nominal_power_w")
+    p_max = Variable(8000.0, "W", "maximum power N*v_max_cell*i_max", metric="fc_max_power_w")
 
     @classmethod
     def from_datasheet(cls, n_cells, v0, v1, i_nom, v_nom, i_max, v_max, *, T=338.15,
@@ -201,4 +221,9 @@ class FuelCellStack(Component):
             sp.Eq(self.p_max, N * self.v_max_cell * self.i_max),
             sp.Eq(self.p_nominal_out.u, self.p_nominal),
             sp.Eq(self.p_max_out.u, self.p_max),
+            sp.Eq(self.e_oc_out.u, self.e_oc),
+            sp.Eq(self.tafel_out.u, self.tafel),
+            sp.Eq(self.i0_out.u, self.i0),
+            sp.Eq(self.r_out.u, N * self.r_cell),
+            sp.Eq(self.v_lhv_out.u, N * self.dH0 / (2 * F)),
         ]

@@ -66,10 +66,10 @@ class PMSM(Component):
     t_dc = Variable(400.0, "N*m", "motoring torque at which p_elec reaches p_dc_max")
     p_mech = Variable(0.0, "W", "mechanical power tau*w")
     p_loss = Variable(0.0, "W", "machine and inverter losses")
-    p_elec = Variable(0.0, "W", "electrical power from the bus")
+    p_elec = Variable(0.0, "W", "electrical power from the bus", role="p_motor")
     v_dc = Variable(500.0, "V", "DC voltage")
     i_dc = Variable(0.0, "A", "DC current drawn")
-    e_loss = Variable(0.0, "J", "loss energy")
+    e_loss = Variable(0.0, "J", "loss energy", energy="loss")
 
     def equations(self):
         w_abs = sp.sqrt(self.w**2 + self.w_eps**2)

@@ -53,8 +53,8 @@ class Wheel(Component):
     brake = Port(RealSignal, "friction brake torque command [N*m]")
 
     Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
-                   bounds=POSITIVE)
-    re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=POSITIVE)
+                   bounds=(0.01, 100.0))
+    re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=(0.1, 1.5))
     B = Parameter(10.0, "1", "magic formula stiffness factor (SimDriveline default)")
     C = Parameter(1.9, "1", "magic formula shape factor (SimDriveline default)")
     D = Parameter(1.0, "1", "magic formula peak factor, i.e. peak friction (default)")
@@ -69,8 +69,11 @@ class Wheel(Component):
     slip = Variable(0.0, "1", "longitudinal slip kappa = (re*Omega - Vx)/|Vx|")
     fx = Variable(0.0, "N", "tyre longitudinal force on the body")
     tau_brake = Variable(0.0, "N*m", "friction brake torque applied")
-    e_slip = Variable(0.0, "J", "tyre slip loss energy")
-    e_brake = Variable(0.0, "J", "friction brake energy")
+    p_brake = Variable(0.0, "W", "friction braking power", role="p_friction_brake",
+                       combine="sum")
+    ke = Variable(0.0, "J", "rotational kinetic energy Iw w^2/2", energy="stored")
+    e_slip = Variable(0.0, "J", "tyre slip loss energy", energy="loss")
+    e_brake = Variable(0.0, "J", "friction brake energy", energy="loss")
 
     def equations(self):
         bk = self.B * self.slip
@@ -84,7 +87,9 @@ class Wheel(Component):
             sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
             sp.Eq(self.body.f, -self.fx),
             sp.Eq(der(self.e_slip), self.fx * (self.re * self.w - self.v)),
-            sp.Eq(der(self.e_brake), self.tau_brake * self.w),
+            sp.Eq(self.p_brake, self.tau_brake * self.w),
+            sp.Eq(der(self.e_brake), self.p_brake),
+            sp.Eq(self.ke, self.Iw * self.w ** 2 / 2),
         ]
 
 
@@ -100,30 +105,34 @@ class VehicleBody(Component):
     body = Port(TFlange, "tyre contact forces")
     speed_out = Port(RealSignal, "vehicle speed [m/s]")
     fz_out = Port(RealSignal, "normal load per wheel [N]")
-    grade = Input(unit="1", description="road grade (rise over run)")
+    grade = Input(unit="1", description="road grade (rise over run)", role="grade")
 
-    mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2)", bounds=POSITIVE)
-    g = Parameter(9.81, "m/s^2", "gravitational acceleration (paper Table 2)", bounds=POSITIVE)
-    area = Parameter(2.0, "m^2", "frontal area (paper Table 2)", bounds=(0, None))
-    rho = Parameter(1.2, "kg/m^3", "air density (paper Table 2)", bounds=(0, None))
-    cd = Parameter(0.2, "1", "aerodynamic drag coefficient (paper Table 2)", bounds=(0, None))
-    crr = Parameter(0.009, "1", "rolling resistance coefficient (spec sec. 6 choice)",
-                    bounds=(0, None))
+    mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2; range: a quadricycle to a "
+                     "heavy truck)", bounds=(100.0, 60000.0))
+    g = Parameter(9.81, "m/s^2", "gravitational acceleration (paper Table 2; range: sea level "
+                  "to mountains)", bounds=(9.7, 9.9))
+    area = Parameter(2.0, "m^2", "frontal area (paper Table 2)", bounds=(0.1, 20.0))
+    rho = Parameter(1.2, "kg/m^3", "air density (paper Table 2)", bounds=(0.5, 2.0))
+    cd = Parameter(0.2, "1", "aerodynamic drag coefficient (paper Table 2)", bounds=(0.0, 2.0))
+    crr = Parameter(0.009, "1", "rolling resistance coefficient (choice: not in the paper's "
+                    "table, a typical passenger-car tyre, so results compare with other "
+                    "tools)", bounds=(0.0, 0.1))
     v_rr = Parameter(0.1, "m/s", "speed scale of the rolling-resistance tanh sign (choice)",
                      bounds=POSITIVE)
     n_wheels = Parameter(2.0, "1", "wheels sharing the load (paper Fig. 6: two tyres)",
                          bounds=POSITIVE)
     v0 = Parameter(0.0, "m/s", "initial speed")
 
-    v = Variable("v0", "m/s", "longitudinal velocity Vx")
-    distance = Variable(0.0, "m", "distance travelled")
+    v = Variable("v0", "m/s", "longitudinal velocity Vx", role="speed")
+    distance = Variable(0.0, "m", "distance travelled", role="distance")
+    ke = Variable(0.0, "J", "translational kinetic energy m Vx^2/2", energy="stored")
     f_aero = Variable(0.0, "N", "aerodynamic drag magnitude 1/2 Cd rho A Vx|Vx|")
     f_roll = Variable(0.0, "N", "rolling resistance")
     f_grade = Variable(0.0, "N", "grade force m g sin(beta)")
     beta = Variable(0.0, "rad", "road incline angle")
-    e_aero = Variable(0.0, "J", "aerodynamic drag energy")
-    e_roll = Variable(0.0, "J", "rolling resistance energy")
-    e_grade = Variable(0.0, "J", "potential energy gained on grades")
+    e_aero = Variable(0.0, "J", "aerodynamic drag energy", energy="load")
+    e_roll = Variable(0.0, "J", "rolling resistance energy", energy="load")
+    e_grade = Variable(0.0, "J", "potential energy gained on grades", energy="load")
 
     def equations(self):
         m, v = self.mass, self.v
@@ -135,6 +144,7 @@ class VehicleBody(Component):
             sp.Eq(self.f_grade, m * self.g * sp.sin(self.beta)),
             sp.Eq(m * der(v), self.body.f - self.f_aero - self.f_roll - self.f_grade),
             sp.Eq(der(self.distance), v),
+            sp.Eq(self.ke, m * v ** 2 / 2),
             sp.Eq(der(self.e_aero), self.f_aero * v),
             sp.Eq(der(self.e_roll), self.f_roll * v),
             sp.Eq(der(self.e_grade), self.f_grade * v),

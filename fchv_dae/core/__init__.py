@@ -14,10 +14,20 @@ from .events import Assign, When, hysteresis
 from .flatten import FlatEquation, FlatSystem, VarInfo, flatten
 from .results import save_netcdf
 from .structure import Structure, analyse
-from .symbols import POSITIVE, Discrete, Input, Parameter, Variable, der, time
+from .symbols import (
+    ENERGY_ROLES,
+    POSITIVE,
+    Constant,
+    Discrete,
+    Input,
+    Parameter,
+    Variable,
+    der,
+    time,
+)
 
 __all__ = [
-    "analyse", "Assign", "cached_model", "compile_model", "CompiledModel", "Component",
+    "analyse", "Assign", "Constant", "ENERGY_ROLES", "cached_model", "compile_model", "CompiledModel", "Component",
     "Connector", "der", "Discrete", "Flange", "FlatEquation", "FlatSystem", "flatten",
     "hysteresis", "Input", "Parameter", "Pin", "Port", "POSITIVE", "RealSignal", "save_netcdf",
     "simulate", "SolverOptions", "Structure", "System", "TFlange", "time", "Variable", "VarInfo",

@@ -251,6 +251,10 @@ class CompiledModel:
                                        self.flat.derived_resolved[k].free_symbols))
                 raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
                                      f"set {src} instead")
+            if k in self.flat.info and self.flat.info[k].constant:
+                raise ParameterError(f"{k!r} is a physical constant "
+                                     f"({self.flat.info[k].description}), not a parameter; "
+                                     "it cannot be set")
             if k not in vals:
                 import difflib
 
@@ -278,15 +282,21 @@ class CompiledModel:
         return vals
 
     def check_bounds(self, values: dict) -> None:
-        """ParameterError for the first value outside its parameter's bounds."""
+        """ParameterError for the first value outside its parameter's bounds (or not an
+        integer where the parameter is declared ``integer=True``)."""
         for k, fv in values.items():
             info = self.flat.info[k]
+            if info.integer and fv != round(fv):
+                raise ParameterError(f"parameter {k!r} = {fv} must be a whole number "
+                                     f"({info.description})")
             lo, hi = info.bounds
             if (lo is not None and fv < lo) or (hi is not None and fv > hi):
                 how = (f" (derived: {k} = {sp.sstr(self.flat.derived[k])})"
                        if k in self.flat.derived else "")
+                hint = (" (a fraction: 70 % is 0.7)" if (lo, hi) == (0.0, 1.0)
+                        and 1 < fv <= 100 else "")
                 raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
-                                     f"[{lo}, {hi}] ({info.unit}){how}")
+                                     f"[{lo}, {hi}] ({info.unit}){how}{hint}")
 
     def parameter_vector(self, params: dict | None) -> np.ndarray:
         """Parameter values in the order of ``p_names`` (see :meth:`parameter_values`)."""

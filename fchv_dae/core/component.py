@@ -24,7 +24,7 @@ import sympy as sp
 
 from ..errors import ModelError, ParameterError
 from .connectors import Connector, Port
-from .symbols import Declaration, Input, Parameter, Variable
+from .symbols import Constant, Declaration, Input, Parameter, Variable
 
 
 class Component:
@@ -49,6 +49,9 @@ class Component:
         object.__setattr__(self, "_bindings", [])
         decls = self.declarations()
         for key, val in values.items():
+            if isinstance(decls.get(key), Constant):
+                raise ParameterError(f"{type(self).__name__}.{key} is a physical constant "
+                                     "and cannot be set")
             if key not in decls or isinstance(decls[key], Port):
                 known = sorted(k for k, d in decls.items() if isinstance(d, Parameter | Variable))
                 raise ParameterError(
@@ -134,6 +137,9 @@ class Component:
         decls = self.declarations()
         if name not in decls or isinstance(decls[name], Port):
             raise ParameterError(f"{type(self).__name__} has no parameter {name!r}")
+        if isinstance(decls[name], Constant):
+            raise ParameterError(f"{type(self).__name__}.{name} is a physical constant "
+                                 "and cannot be set")
         self._values[name] = value
 
     def set_table(self, name: str, t, y) -> None:
@@ -160,6 +166,14 @@ class Component:
     # -------------------------------------------------------------- behaviour
     def equations(self) -> list[sp.Eq]:
         """The component's own equations (sympy ``Eq``), children excluded."""
+        return []
+
+    def assertions(self) -> list[tuple]:
+        """Validity conditions across this component's parameters, Modelica's
+        ``assert``: a list of ``(condition, message)`` with ``condition`` a sympy
+        relation of parameter symbols (``self.soc_low < self.soc_high``). A value set
+        that breaks one is a :class:`~fchv_dae.errors.ParameterError` carrying the
+        component's own message, raised before anything is simulated."""
         return []
 
     def events(self) -> list:
@@ -201,3 +215,21 @@ class System(Component):
             self.add(k, c)
 
 
+
+
+def check_assertions(system: Component, values: dict[str, float]) -> None:
+    """Evaluate every component's :meth:`~Component.assertions` with the parameter
+    ``values`` (by path, derived ones included); the first broken one raises a
+    ParameterError naming the component, its message and the values involved."""
+    for comp in system.walk():
+        for cond, message in comp.assertions():
+            syms = sorted(cond.free_symbols, key=lambda s: s.name)
+            missing = [s.name for s in syms if s.name not in values]
+            if missing:
+                raise ModelError(f"assertion of {comp.path or comp.name!r} uses "
+                                 f"{', '.join(missing)}, which are not parameters")
+            ok = cond.xreplace({s: sp.Float(values[s.name]) for s in syms})
+            if ok is not sp.true:
+                got = ", ".join(f"{s.name} = {values[s.name]:g}" for s in syms)
+                where = comp.path or comp.name
+                raise ParameterError(f"{where}: {message} (got {got})")

@@ -28,7 +28,7 @@ from ..errors import ConnectorError, ModelError, ParameterError
 from .component import Component
 from .connectors import Connector
 from .events import Assign, When
-from .symbols import Discrete, Input, Parameter, Variable, der
+from .symbols import Constant, Declaration, Discrete, Input, Parameter, Variable, der
 
 
 def _bindings(comps, params: dict, info: dict):
@@ -89,6 +89,13 @@ class VarInfo:
     bounds: tuple = (None, None)
     component: str = ""
     labels: dict = field(default_factory=dict)
+    #: declared meaning (see :class:`~fchv_dae.core.symbols.Declaration`)
+    role: str = ""
+    combine: str = ""
+    energy: str = ""
+    metric: str = ""
+    integer: bool = False
+    constant: bool = False
 
 
 @dataclass
@@ -237,6 +244,20 @@ def _numeric(value, where: str):
     raise ParameterError(f"parameter {where} = {value!r} is not a number")
 
 
+def _declared_meaning(comps, info: dict[str, VarInfo]) -> None:
+    """Copy each declaration's role, energy role, metric, integer and constant marks
+    into its :class:`VarInfo` (the layers above the core read only these)."""
+    for comp in comps:
+        for lname, d in comp.declarations().items():
+            full = f"{comp.path}.{lname}" if comp.path else lname
+            if full not in info or not isinstance(d, Declaration):
+                continue
+            vi = info[full]
+            vi.role, vi.combine, vi.energy = d.role, d.combine, d.energy
+            vi.metric, vi.integer = d.metric, d.integer
+            vi.constant = isinstance(d, Constant)
+
+
 def flatten(system: Component, check: bool = True) -> FlatSystem:
     """Flatten a component tree into a :class:`FlatSystem`.
 
@@ -305,6 +326,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
         for ev in comp.events():
             (events if isinstance(ev, When) else assigns).append(ev)
 
+    _declared_meaning(comps, info)
     derived, derived_sub = _bindings(comps, params, info)
 
     # connection sets -------------------------------------------------

@@ -23,6 +23,15 @@ def _cf_units(unit: str) -> str:
     return "1" if unit in ("", "1", "-") else unit
 
 
+def _meaning(info) -> dict:
+    """Declared meaning as netCDF attributes (read by metrics and role lookup)."""
+    out = {}
+    for key, attr in (("role", "role"), ("combine", "combine"), ("energy", "energy_role")):
+        if getattr(info, key, ""):
+            out[attr] = getattr(info, key)
+    return out
+
+
 def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
     """Assemble the Dataset of a simulation (used by the CasADi backend)."""
     flat = model.flat
@@ -51,10 +60,10 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
         info = flat.info[name]
         data[name] = ("time", out[k], {"units": _cf_units(info.unit),
                                        "long_name": info.description or name,
-                                       "kind": info.kind})
+                                       "kind": info.kind, **_meaning(info)})
     for k, name in enumerate(model.d_names):
         info = flat.info[name]
-        a = {"long_name": info.description or name, "kind": "discrete"}
+        a = {"long_name": info.description or name, "kind": "discrete", **_meaning(info)}
         if info.labels:
             keys = sorted(info.labels)
             a["flag_values"] = np.array(keys, dtype=np.int32)
@@ -63,7 +72,8 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
     for k, name in enumerate(model.u_names):
         info = flat.info[name]
         data[name] = ("time", U[k], {"units": _cf_units(info.unit),
-                                     "long_name": info.description or name, "kind": "input"})
+                                     "long_name": info.description or name, "kind": "input",
+                                     **_meaning(info)})
     ne = len(log)
     data["event_time"] = ("event", np.array([e["time"] for e in log], dtype=float),
                           {"units": "s", "long_name": "event time"})

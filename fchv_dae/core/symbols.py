@@ -15,7 +15,7 @@ written as ordinary sympy expressions::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -61,8 +61,26 @@ class Declaration:
     description: str = ""
     bounds: tuple[float | None, float | None] = (None, None)
     name: str = ""
+    #: what the quantity *is* for the layers above the core (keyword-only use):
+    #: ``role`` names the dataset variable it also appears as (``"soc"``, ``"speed"``);
+    #: ``combine="sum"`` lets several components share one role (their sum);
+    #: ``energy`` is its part in the energy balance (see :data:`ENERGY_ROLES`);
+    #: ``metric`` names a scalar metric taken from it (its value at the start);
+    #: ``integer`` (parameters) makes a non-integer value a ParameterError.
+    role: str = ""
+    combine: str = ""
+    energy: str = ""
+    metric: str = ""
+    integer: bool = False
 
     kind = "quantity"
+
+    def __post_init__(self):
+        if self.energy and self.energy not in ENERGY_ROLES:
+            raise ValueError(f"energy role {self.energy!r} is not one of "
+                             f"{', '.join(ENERGY_ROLES)}")
+        if self.combine not in ("", "sum"):
+            raise ValueError(f"combine={self.combine!r}: only 'sum' is known")
 
     def __set_name__(self, owner, name):  # noqa: D401 - descriptor protocol
         object.__setattr__(self, "name", name)
@@ -74,7 +92,7 @@ class Declaration:
 
     def with_default(self, default) -> Declaration:
         """Copy of this declaration with another default value."""
-        return type(self)(default, self.unit, self.description, self.bounds, self.name)
+        return replace(self, default=default)
 
 
 class Variable(Declaration):
@@ -95,6 +113,14 @@ class Parameter(Declaration):
     kind = "parameter"
 
 
+class Constant(Parameter):
+    """A physical or mathematical constant (Faraday's, the gas constant, seconds
+    per hour): it appears in equations like a parameter, with its unit, but no
+    user, study or ``--set`` can change it."""
+
+    kind = "constant"
+
+
 class Discrete(Declaration):
     """A piecewise-constant variable changed only at events (a mode, a switch).
 
@@ -104,13 +130,14 @@ class Discrete(Declaration):
     kind = "discrete"
 
     def __init__(self, default=0, unit="1", description="", bounds=(None, None), name="",
-                 labels=None):
-        super().__init__(default, unit, description, bounds, name)
+                 labels=None, **kw):
+        super().__init__(default, unit, description, bounds, name, **kw)
         object.__setattr__(self, "labels", dict(labels or {}))
 
     def with_default(self, default):
-        return type(self)(default, self.unit, self.description, self.bounds, self.name,
-                          self.labels)
+        d = replace(self, default=default)
+        object.__setattr__(d, "labels", self.labels)
+        return d
 
     def __hash__(self):
         return hash((self.name, self.unit, self.description))
@@ -126,6 +153,17 @@ class Input(Declaration):
 
     kind = "input"
 
+
+#: Energy roles a variable (an integrated energy [J]) can declare. The energy
+#: balance is ``sum(supply) + sum(released) = sum(stored) + sum(loss) + sum(load)``,
+#: each term the variable's change over the run:
+#:
+#: * ``supply``: energy brought in from outside (the LHV of the hydrogen reacted);
+#: * ``released``: energy delivered by a storage (a battery's E*i integral);
+#: * ``stored``: energy held in the system (kinetic energy of body and wheels);
+#: * ``loss``: energy dissipated (converter, machine, battery, tyre slip, brakes);
+#: * ``load``: work done on the surroundings (aerodynamic drag, rolling, grade).
+ENERGY_ROLES = ("supply", "released", "stored", "loss", "load")
 
 #: Bounds of a strictly positive parameter (a capacitance, a mass): lets the
 #: causalisation divide by it, and makes a zero or negative value a typed error.

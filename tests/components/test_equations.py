@@ -38,7 +38,7 @@ def test_every_algebraic_battery_equation_survives_flattening():
     flat = flatten(s)
     flat_latex = {fe.latex() for fe in flat.original_equations if fe.origin.startswith("battery")}
     algebraic = [eq for eq in s.battery.equations() if not eq.has(der)]
-    assert len(algebraic) == 10
+    assert len(algebraic) == 12
     for eq in algebraic:
         assert _latex(eq) in flat_latex
 

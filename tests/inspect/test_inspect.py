@@ -20,8 +20,8 @@ from ..components.test_equations import bench  # battery + 1.3 A load + ground
 # The paper vehicle as assembled in fchv_dae.vehicles.paper_fchv(). These are a
 # regression reference: a change of the model that alters them must update them
 # on purpose (and the CHANGELOG).
-PAPER_COUNTS = {"states": 22, "algebraics": 68, "aliases": 93, "equations": 90,
-                "parameters": 102, "derived": 6, "discretes": 9, "inputs": 2, "guards": 18}
+PAPER_COUNTS = {"states": 22, "algebraics": 79, "aliases": 104, "equations": 101,
+                "parameters": 106, "derived": 7, "discretes": 9, "inputs": 2, "guards": 19}
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +62,11 @@ def test_blt_order_is_block_lower_triangular(paper_report):
 def test_structure_text_lists_matching_and_blocks(paper_report):
     txt = paper_report.structure_text(detail=True)
     assert "DAE index: 1" in txt
-    assert "equations 90, unknowns 90 (square" in txt
+    assert "equations 101, unknowns 101 (square" in txt
     assert "BLT order" in txt
     # every unknown appears once as the target of a block
     targets = [u for b in paper_report.blocks() for u in b["unknowns"]]
-    assert len(targets) == len(set(targets)) == 90
+    assert len(targets) == len(set(targets)) == 101
     assert "der(battery.it)" in targets
 
 
@@ -75,7 +75,7 @@ def test_battery_latex_equals_sympy_latex_of_component_expressions():
     rep = fd.inspect(s, component="battery")
     tex = rep.to_latex()
     own = s.battery.equations()
-    assert len(own) == 13  # 10 algebraic + 3 differential (it, e_chem, e_loss)
+    assert len(own) == 15  # 12 algebraic + 3 differential (it, e_chem, e_loss)
     for eq in own:
         assert f"{sp.latex(eq.lhs)} &= {sp.latex(eq.rhs)}" in tex
     # the derivative is typeset as d/dt, never as a symbol named "der(...)"

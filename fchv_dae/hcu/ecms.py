@@ -1,0 +1,124 @@
+"""ECMS: equivalent consumption minimisation (Paganelli et al., IEEE VTC 2002;
+Onori, Serrao & Rizzoni, *Hybrid Electric Vehicles: Energy Management
+Strategies*, Springer 2016, ch. 5), adaptive equivalence factor.
+
+At each instant the stack power ``P`` minimises the equivalent hydrogen power::
+
+    J(P) = mdot_H2(P) LHV + s P_batt(P)
+    P_batt(P) = (P_motor - eta_fc P)/eta_b   discharging (P_batt > 0)
+              = (P_motor - eta_fc P) eta_b   charging
+    s = clip(s0 + k_p (soc_target - SOC), s_min, s_max)
+
+with ``P_batt`` the battery terminal power and ``mdot_H2 LHV = i V_lhv`` the
+stack's hydrogen power (``V_lhv = N dH0/(2F)``, a signal of the stack). The stack
+curve is its own static one, ``P(i) = i (e_oc - tafel ln(i/i0) - r i)`` (the
+activation state at equilibrium), so ``J`` is convex in ``P`` and its minimiser
+is where the marginal hydrogen power equals ``s`` times the marginal battery
+power. ``dP/di = e_oc - tafel (1 + ln(i/i0)) - 2 r i`` gives, for each branch's
+slope ``k`` (``eta_fc/eta_b`` discharging, ``eta_fc eta_b`` charging), the
+stationarity condition
+
+    tafel ln(i_k/i0) + 2 r i_k = e_oc - tafel - V_lhv/(s k)
+
+solved for the stack current ``i_k`` as an implicit algebraic equation of the
+DAE (monotone in ``i_k``, so IDAS's Newton converges from any start; ``ln`` uses
+the smooth ``max(i, i0)`` of the stack). The two branch optima bracket the
+kink ``P_motor/eta_fc`` (battery idle) and the convex minimiser is
+``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``, then clipped to the stack's
+range and the battery's discharge limit, and capped by the interface's charge
+limit. Why not a table: an implicit equation follows every stack parameter
+(``n_cells``, temperature, pressures) a study sets, with no table to rebuild;
+why not a closed form: the optimum is a Lambert-W expression that CasADi does
+not offer.
+
+Modes (for the event log and the plots): Drive, Brake (regeneration up to the
+charge capability, the rest friction), Standstill (motor off). ECMS is
+charge-sustaining by its SOC feedback alone; ``s0`` is the inverse of a typical
+FC-path efficiency (choice, tuned on NEDC; see the README's gap table).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..core import Assign, Discrete, Parameter, Variable
+from .interface import EnergyController
+
+MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+
+
+class ECMS(EnergyController):
+    """Adaptive ECMS (see the module docstring)."""
+
+    controller_name = "ecms"
+    summary = "adaptive equivalent consumption minimisation (Paganelli 2002; Onori 2016)"
+
+    s0 = Parameter(2.6, "1", "equivalence factor at the SOC target (choice: ~1/(FC-path "
+                   "efficiency), tuned for charge sustenance on NEDC)", bounds=(0.1, 20.0))
+    k_p = Parameter(40.0, "1", "equivalence factor change per unit SOC deviation (choice: "
+                    "+0.4 at 1 % below target)", bounds=(0.0, 1e4))
+    soc_target = Parameter(0.7, "1", "SOC the strategy sustains (choice: the initial 70 %)",
+                           bounds=(0.0, 1.0))
+    s_min = Parameter(0.5, "1", "lowest equivalence factor (choice)", bounds=(0.0, 20.0))
+    s_max = Parameter(10.0, "1", "highest equivalence factor (choice)", bounds=(0.0, 100.0))
+    soc_tolerance = Parameter(0.05, "1", "half-width of the SOC window around the target a "
+                              "run is expected to end in (choice, for the end-of-run report)",
+                              bounds=(0.0, 0.5))
+    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice, as the stack's)",
+                         bounds=(1e-9, 1.0))
+
+    mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
+
+    s_eq = Variable(2.6, "1", "equivalence factor s")
+    i_dis = Variable(60.0, "A", "stack current of the discharging-branch optimum")
+    i_chg = Variable(40.0, "A", "stack current of the charging-branch optimum")
+    p_dis = Variable(5000.0, "W", "discharging-branch optimum stack power")
+    p_chg = Variable(3000.0, "W", "charging-branch optimum stack power")
+    p_opt = Variable(3000.0, "W", "unconstrained ECMS stack power")
+
+    def assertions(self):
+        return [(self.s_min < self.s_max, "s_min (ecms.s_min) must be below s_max")]
+
+    def _stack_power(self, i):
+        i0, eps = self.fc_i0.u, self.i_smooth
+        ie = (i + i0 + sp.sqrt((i - i0) ** 2 + eps ** 2)) / 2
+        return sp.Max(0, i * (self.fc_e_oc.u - self.fc_tafel.u * sp.log(ie / i0)
+                             - self.fc_r.u * i))
+
+    def _stationarity(self, i, k):
+        i0, eps = self.fc_i0.u, self.i_smooth
+        ie = (i + i0 + sp.sqrt((i - i0) ** 2 + eps ** 2)) / 2
+        rhs = self.fc_e_oc.u - self.fc_tafel.u - self.fc_v_lhv.u / (self.s_eq * k)
+        return sp.Eq(self.fc_tafel.u * sp.log(ie / i0) + 2 * self.fc_r.u * i, rhs)
+
+    def equations(self):
+        brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
+        eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
+        kink = self.p_motor.u / eta_f
+        return super().equations() + [
+            sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p
+                                                       * (self.soc_target - self.soc.u)))),
+            self._stationarity(self.i_dis, eta_f / eta_b),
+            self._stationarity(self.i_chg, eta_f * eta_b),
+            sp.Eq(self.p_dis, self._stack_power(self.i_dis)),
+            sp.Eq(self.p_chg, self._stack_power(self.i_chg)),
+            sp.Eq(self.p_opt, sp.Min(self.p_dis, sp.Max(self.p_chg, kink))),
+            sp.Eq(self.p_fc_want, sp.Max(self.stack_floor(), self.p_opt)),
+            sp.Eq(self.tau_ref, sp.Piecewise((0, stop), (-self.regen_torque(), brake),
+                                             (self.ap.u * self.t_avail, True))),
+            sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), brake), (0, True))),
+            sp.Eq(self.p_dc_max, eta_b * self.p_batt_out_max() + eta_f * self.p_fc_max.u),
+            sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
+        ]
+
+    def soc_window(self):
+        return (self.soc_target - self.soc_tolerance, self.soc_high)
+
+    def events(self):
+        one = sp.Integer(1)
+        mode = sp.Piecewise(
+            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
+            (2, sp.Eq(self.s_brake, one)),
+            (1, True),
+        )
+        return super().events() + [Assign(self.mode, mode, "ECMS mode (pedal and speed)")]

@@ -1,0 +1,250 @@
+"""The energy-management controller interface: what passes between the powertrain
+and any strategy.
+
+Every controller is a :class:`EnergyController` subclass in a module of this
+package; setting ``controller_name`` registers it (``fchv controllers`` lists the
+registry, ``paper_fchv(controller="ecms")`` builds the vehicle with it). A
+controller declares its own operating modes (a ``Discrete`` with ``labels`` and
+``role="mode"``): the dataset's ``mode`` variable carries them as CF
+``flag_values``/``flag_meanings`` and nothing outside the controller lists them.
+
+Signals into the controller (RealSignal ports, SI units)::
+
+    ap            pedal AP in [-1, 1] (accelerator > 0, decelerator < 0)      [-]
+    speed         vehicle speed                                               [m/s]
+    w_motor       motor shaft speed                                           [rad/s]
+    t_max         motor torque envelope at the present speed                  [N*m]
+    ratio         present gear ratio                                          [-]
+    soc           battery state of charge                                     [-]
+    p_motor       motor electrical power from the bus (< 0 generating)        [W]
+    p_fc_nominal  stack nominal power, p_fc_max its maximum power             [W]
+    p_batt_dis    battery discharge capability v_min (E - v_min)/R            [W]
+    p_batt_chg    battery charge capability v_max (v_max - E)/R (tapered full)[W]
+    fc_e_oc, fc_tafel, fc_i0, fc_r   the stack's static polarisation curve
+                  V(i) = e_oc - tafel ln(i/i0) - r i                          [V, V, A, ohm]
+    fc_v_lhv      hydrogen LHV power per stack ampere N dH0/(2F)              [V]
+
+Signals out::
+
+    tau_ref_out      motor torque reference                                   [N*m]
+    brake_out        friction brake torque per braked wheel                   [N*m]
+    p_fc_ref_out     electrical power asked of the stack                      [W]
+    motor_enable_out motor enable (0/1)                                       [-]
+    p_dc_max_out     DC-link power limit for the inverter                     [W]
+    f_drive_max_out  traction force available at the wheels: the driver's
+                     AP denominator (paper eq. 8)                             [N]
+
+Shared logic (every controller inherits it; the equations are in
+:meth:`EnergyController.equations`)::
+
+    T_avail   = min(T_max, k_margin (p_batt_max + eta_fc P_fc_nom)/|w|,
+                    f_traction_max re/ratio)      (power term: ap_power_limited = 1)
+    T_regen   = (1 - s_full) min(T_max, (P_chg/eta_batt)/|w|)
+    P_fc_ref <= (P_motor + (1 - s_full) P_chg/eta_batt)/eta_fc
+
+The last line caps every controller's stack request so that the battery is
+never charged beyond its charge capability, nor at all while ``s_full``
+(SOC above ``soc_high``, hysteresis ``soc_band``) holds: with regeneration cut
+the same way, no strategy can charge the battery above ``soc_high``.
+``|w|`` is ``sqrt(w^2 + 1 rad^2/s^2)`` (no division by zero at standstill; it
+errs on the safe side).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import sympy as sp
+
+from ..core import POSITIVE, Component, Discrete, Parameter, Port, RealSignal, Variable
+from ..core.events import hysteresis
+
+#: registered controllers: name -> class
+REGISTRY: dict[str, type] = {}
+
+INPUTS = ("ap", "speed", "w_motor", "t_max", "ratio", "soc", "p_motor", "p_fc_nominal",
+          "p_fc_max", "p_batt_dis", "p_batt_chg", "fc_e_oc", "fc_tafel", "fc_i0", "fc_r",
+          "fc_v_lhv")
+OUTPUTS = ("tau_ref_out", "brake_out", "p_fc_ref_out", "motor_enable_out", "p_dc_max_out",
+           "f_drive_max_out")
+
+
+class EnergyController(Component):
+    """Base class of the energy-management controllers (see the module docstring).
+
+    A subclass gives ``controller_name`` and ``summary``, declares ``mode``, and
+    returns from ``equations()`` ``super().equations()`` plus equations for
+    ``tau_ref``, ``brake_torque``, ``p_fc_want``, ``p_dc_max`` and
+    ``motor_enable``; its ``events()`` extend ``super().events()``.
+    """
+
+    controller_name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if cls.controller_name:
+            REGISTRY[cls.controller_name] = cls
+
+    # ---------------------------------------------------------------- inputs
+    ap = Port(RealSignal, "pedal AP [-]")
+    speed = Port(RealSignal, "vehicle speed [m/s]")
+    w_motor = Port(RealSignal, "motor speed [rad/s]")
+    t_max = Port(RealSignal, "motor torque envelope at the current speed [N*m]")
+    ratio = Port(RealSignal, "gear ratio [-]")
+    soc = Port(RealSignal, "battery state of charge [-]")
+    p_motor = Port(RealSignal, "motor electrical power [W]")
+    p_fc_nominal = Port(RealSignal, "stack nominal power [W]")
+    p_fc_max = Port(RealSignal, "stack maximum power [W]")
+    p_batt_dis = Port(RealSignal, "battery discharge power capability [W]")
+    p_batt_chg = Port(RealSignal, "battery charge power capability [W]")
+    fc_e_oc = Port(RealSignal, "stack open-circuit voltage [V]")
+    fc_tafel = Port(RealSignal, "stack Tafel slope N*A [V]")
+    fc_i0 = Port(RealSignal, "stack exchange current [A]")
+    fc_r = Port(RealSignal, "stack ohmic resistance [ohm]")
+    fc_v_lhv = Port(RealSignal, "hydrogen LHV power per stack ampere N dH0/(2F) [V]")
+    # --------------------------------------------------------------- outputs
+    tau_ref_out = Port(RealSignal, "motor torque reference [N*m]")
+    brake_out = Port(RealSignal, "friction brake torque per wheel [N*m]")
+    p_fc_ref_out = Port(RealSignal, "power asked of the stack [W]")
+    motor_enable_out = Port(RealSignal, "motor enable [0/1]")
+    p_dc_max_out = Port(RealSignal, "DC-link power limit for the motor inverter [W]")
+    f_drive_max_out = Port(RealSignal, "traction force available at the wheels [N]")
+
+    # ------------------------------------------------------------ parameters
+    soc_high = Parameter(0.8, "1", "SOC_up: no charging above it (paper sec. 3.2: regeneration "
+                         "only below SOC_up; choice 80 %)", bounds=(0.0, 1.0))
+    soc_band = Parameter(0.02, "1", "hysteresis of the SOC limits (choice)", bounds=(0.0, 0.2))
+    brake_torque_max = Parameter(1650.0, "N*m", "wheel braking torque at AP = -1 "
+                                 "(= driver f_brake_max * re; choice)", bounds=(0, None))
+    n_brakes = Parameter(2.0, "1", "braked wheels sharing the friction torque",
+                         bounds=(1, 8), integer=True)
+    ap_eps = Parameter(0.01, "1", "pedal dead band for drive/brake/standstill (choice)",
+                       bounds=(0.0, 0.2))
+    v_stop = Parameter(0.1, "m/s", "speed taken as standstill (choice)", bounds=(0.0, 2.0))
+    p_batt_max = Parameter(15e3, "W", "battery discharge power limit (choice); the "
+                           "controller also caps it at the battery's capability v_min "
+                           "(E - v_min)/R, below the matched-load fold E^2/(4R) (15.9 kW at "
+                           "SOC 0.7)", bounds=(0.0, 1e6))
+    eta_fc_path = Parameter(0.95, "1", "FC converter efficiency the controller assumes "
+                            "(paper_fchv binds it to fc_conv.eta)", bounds=(0.01, 1.0))
+    eta_batt_path = Parameter(0.95, "1", "battery converter efficiency the controller assumes "
+                              "(paper_fchv binds it to batt_conv.eta)", bounds=(0.01, 1.0))
+    f_traction_max = Parameter(5500.0, "N", "traction-control force limit at the tyres "
+                               "(0.8 of the tyre peak mu*m*g for 700 kg; choice)",
+                               bounds=POSITIVE)
+    wheel_radius = Parameter(0.3, "m", "wheel radius (paper Table 2; bound to the wheel's)",
+                             bounds=POSITIVE)
+    ap_power_limited = Parameter(1, "1", "1: the AP denominator T_avail is also limited by "
+                                 "the power the sources can give, k_margin (p_batt_max + eta_fc "
+                                 "P_nom)/|w| (choice: full pedal then asks for what can be "
+                                 "delivered); 0: the paper's motor envelope T_max(w) (Fig. 12)",
+                                 bounds=(0, 1), integer=True)
+    k_motor_margin = Parameter(0.85, "1", "share of the available electrical power given "
+                               "to the shaft (margin for motor losses; choice)",
+                               bounds=(0.0, 1.0))
+
+    # -------------------------------------------------------------- switches
+    s_drive = Discrete(0, "1", "AP > 0 (accelerator pressed)")
+    s_brake = Discrete(0, "1", "AP < 0 (decelerator pressed)")
+    s_stop = Discrete(0, "1", "v = 0 (standstill)")
+    s_full = Discrete(0, "1", "SOC > SOC_up: no charging, no regeneration")
+
+    # ------------------------------------------------------------- variables
+    tau_ref = Variable(0.0, "N*m", "motor torque reference")
+    t_avail = Variable(400.0, "N*m", "drive torque available: envelope, power and traction "
+                       "limits")
+    t_regen = Variable(400.0, "N*m", "most regenerative torque: envelope and charge capability")
+    brake_demand = Variable(0.0, "N*m", "braking torque asked at the wheels")
+    brake_torque = Variable(0.0, "N*m", "friction brake torque, all wheels")
+    p_request = Variable(0.0, "W", "request power T_ref * w_motor", role="p_request")
+    p_fc_want = Variable(0.0, "W", "stack power the strategy asks for, before the charge cap")
+    p_fc_cap = Variable(1e5, "W", "largest stack power the battery can absorb the surplus of")
+    p_fc_ref = Variable(0.0, "W", "power asked of the stack")
+    p_dc_max = Variable(12330.0, "W", "DC-link power limit")
+    motor_enable = Variable(0.0, "1", "motor enable")
+
+    # ----------------------------------------------------------------- logic
+    def w_abs(self):
+        """|w| smoothed at standstill, in rad/s."""
+        return sp.sqrt(self.w_motor.u ** 2 + 1)
+
+    def p_batt_out_max(self):
+        """Battery power the controller may draw: its limit and the capability."""
+        return sp.Min(self.p_batt_max, self.p_batt_dis.u)
+
+    def follow_load(self):
+        """Stack power that holds the battery current at zero: P_motor / eta_fc."""
+        return sp.Max(0, self.p_motor.u / self.eta_fc_path)
+
+    def stack_floor(self):
+        """Least stack power for the battery to stay within its discharge limit."""
+        return sp.Max(0, (self.p_motor.u - self.eta_batt_path * self.p_batt_out_max())
+                      / self.eta_fc_path)
+
+    def regen_torque(self):
+        """Regenerative torque for the present braking demand (up to ``t_regen``)."""
+        return sp.Min(self.brake_demand / self.ratio.u, self.t_regen)
+
+    def friction_torque(self):
+        """Friction braking torque for the rest of the braking demand."""
+        return sp.Max(self.brake_demand - sp.Abs(self.tau_ref) * self.ratio.u, 0)
+
+    def equations(self):
+        ok = 1 - self.s_full
+        traction = self.f_traction_max * self.wheel_radius / self.ratio.u
+        p_avail = self.k_motor_margin * (self.p_batt_max + self.eta_fc_path * self.p_fc_nominal.u)
+        return [
+            sp.Eq(self.t_avail, sp.Piecewise(
+                (sp.Min(self.t_max.u, p_avail / self.w_abs(), traction),
+                 self.ap_power_limited > 0.5),
+                (sp.Min(self.t_max.u, traction), True))),
+            sp.Eq(self.t_regen, ok * sp.Min(self.t_max.u, self.p_batt_chg.u
+                                            / self.eta_batt_path / self.w_abs())),
+            sp.Eq(self.brake_demand, sp.Max(-self.ap.u, 0) * self.brake_torque_max),
+            sp.Eq(self.p_request, self.tau_ref * self.w_motor.u),
+            sp.Eq(self.p_fc_cap, sp.Max(0, (self.p_motor.u + ok * self.p_batt_chg.u
+                                            / self.eta_batt_path) / self.eta_fc_path)),
+            sp.Eq(self.p_fc_ref, sp.Min(self.p_fc_want, self.p_fc_cap, self.p_fc_max.u)),
+            sp.Eq(self.tau_ref_out.u, self.tau_ref),
+            sp.Eq(self.brake_out.u, self.brake_torque / self.n_brakes),
+            sp.Eq(self.p_fc_ref_out.u, self.p_fc_ref),
+            sp.Eq(self.motor_enable_out.u, self.motor_enable),
+            sp.Eq(self.p_dc_max_out.u, self.p_dc_max),
+            sp.Eq(self.f_drive_max_out.u, self.t_avail * self.ratio.u / self.wheel_radius),
+        ]
+
+    def events(self):
+        ap, v, soc = self.ap.u, self.speed.u, self.soc.u
+        ev = []
+        ev += hysteresis("AP>0", self.s_drive, ap, self.ap_eps / 2, self.ap_eps)
+        ev += hysteresis("AP<0", self.s_brake, -ap, self.ap_eps / 2, self.ap_eps)
+        ev += hysteresis("v=0", self.s_stop, -v, -2 * self.v_stop, -self.v_stop)
+        ev += hysteresis("SOC>SOC_up", self.s_full, soc, self.soc_high - self.soc_band,
+                         self.soc_high)
+        return ev
+
+    def stack_assertions(self, stack) -> list[tuple]:
+        """Conditions between this controller's parameters and the stack's (the
+        vehicle asks for them; ``[(condition, message)]``)."""
+        return []
+
+    def soc_window(self) -> tuple:
+        """(low, high) SOC the strategy keeps the battery in (sympy of parameters);
+        a run ending outside it is reported."""
+        return (sp.Integer(0), self.soc_high)
+
+
+def get(name: str) -> type:
+    """The controller class registered as ``name``."""
+    from ..errors import ParameterError
+
+    key = name.strip().lower()
+    if key not in REGISTRY:
+        import difflib
+
+        close = difflib.get_close_matches(key, REGISTRY, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ParameterError(f"unknown controller {name!r}{hint} Known: "
+                             f"{', '.join(sorted(REGISTRY))} (fchv controllers)")
+    return REGISTRY[key]
