@@ -1,4 +1,5 @@
-"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``."""
+"""Command-line interface: ``fchv simulate | cycles | controllers | params | inspect |
+study``."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ HEADLINE = [
     ("h2_consumed_g", "hydrogen consumed", "g", "{:.2f}"),
     ("h2_g_per_100km", "hydrogen per 100 km", "g/100km", "{:.1f}"),
     ("distance_km", "distance", "km", "{:.3f}"),
+    ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.2f}"),
     ("soc_initial", "SOC initial", "-", "{:.4f}"),
     ("soc_final", "SOC final", "-", "{:.4f}"),
     ("trace_rmse_kmh", "trace RMSE", "km/h", "{:.3g}"),
@@ -49,7 +51,7 @@ def cmd_simulate(a):
     from .core import save_netcdf
     from .errors import SimulationError
 
-    veh = vehicles.get(a.vehicle)
+    veh = vehicles.get(a.vehicle, controller=a.controller)
     cyc = _cycle(a.cycle)
     try:
         ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
@@ -64,7 +66,8 @@ def cmd_simulate(a):
             print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
                   f"there is in {keep}", file=sys.stderr)
         raise
-    print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
+    print(f"{a.vehicle} ({a.controller}) on {cyc.name} ({cyc.duration:.0f} s, "
+          f"{cyc.distance_km:.3f} km)")
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]
         print(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
@@ -91,10 +94,19 @@ def cmd_cycles(a):
     return 0
 
 
+def cmd_controllers(a):
+    from . import hcu
+
+    print(f"{'name':<8} {'class':<20} summary")
+    for name, cls, summary in hcu.describe():
+        print(f"{name:<8} {cls:<20} {summary}")
+    return 0
+
+
 def cmd_params(a):
     from . import vehicles
 
-    rows = vehicles.get(a.vehicle).parameter_table()
+    rows = vehicles.get(a.vehicle, controller=a.controller).parameter_table()
     for r in rows:
         if a.filter and a.filter not in r["path"]:
             continue
@@ -105,7 +117,8 @@ def cmd_params(a):
 def cmd_inspect(a):
     from .inspect import inspect_model
 
-    rep = inspect_model(a.model, component=a.component, mode=a.mode)
+    rep = inspect_model(a.model, component=a.component, mode=a.mode,
+                        controller=a.controller)
     print(rep.render(a.format))
     if a.plot:
         rep.plot_incidence(a.plot)
@@ -146,17 +159,23 @@ def build_parser():
     s.add_argument("--plot", help="PNG figure path")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
+    s.add_argument("--controller", default="hcu",
+                   help="energy-management controller (default hcu; see fchv controllers)")
     s.set_defaults(func=cmd_simulate)
+    k = sub.add_parser("controllers", help="list the energy-management controllers")
+    k.set_defaults(func=cmd_controllers)
     c = sub.add_parser("cycles", help="list the drive cycles")
     c.set_defaults(func=cmd_cycles)
     q = sub.add_parser("params", help="list the parameters of a vehicle")
     q.add_argument("--vehicle", default="paper_fchv")
     q.add_argument("--filter", help="substring of the path")
+    q.add_argument("--controller", default="hcu", help="controller (see fchv controllers)")
     q.set_defaults(func=cmd_params)
     i = sub.add_parser("inspect", help="equations, variables and structure of a model")
     i.add_argument("model", nargs="?", default="paper_fchv")
     i.add_argument("--component", help="only this component path")
-    i.add_argument("--mode", help="HCU mode name: equations active in that mode")
+    i.add_argument("--mode", help="controller mode name: equations active in that mode")
+    i.add_argument("--controller", default="hcu", help="controller (see fchv controllers)")
     i.add_argument("--format", choices=["text", "latex", "markdown"], default="text")
     i.add_argument("--plot", help="incidence-matrix PNG")
     i.set_defaults(func=cmd_inspect)

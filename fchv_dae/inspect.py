@@ -234,11 +234,12 @@ class Report:
 
 
 def inspect_model(model="paper_fchv", component: str | None = None,
-                  mode: str | None = None) -> Report:
-    """Inspection report of a model object, a vehicle name or a FlatSystem."""
+                  mode: str | None = None, controller: str | None = None) -> Report:
+    """Inspection report of a model object, a vehicle name (with its ``controller``)
+    or a FlatSystem."""
     if isinstance(model, str):
         from . import vehicles
 
-        model = vehicles.get(model)
+        model = vehicles.get(model, **({"controller": controller} if controller else {}))
     flat = model if isinstance(model, FlatSystem) else flatten(model, check=False)
     return Report(flat, component=component, mode=mode)

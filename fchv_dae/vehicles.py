@@ -40,18 +40,18 @@ class FCHV(System):
     """
 
     @property
-    def controller(self) -> EnergyController:
+    def energy_controller(self) -> EnergyController:
         """The vehicle's energy-management controller component."""
         (ctrl,) = [c for c in self.children.values() if isinstance(c, EnergyController)]
         return ctrl
 
     def assertions(self):
-        return self.controller.stack_assertions(self.stack)
+        return self.energy_controller.stack_assertions(self.stack)
 
     def expected_ranges(self) -> dict:
         """End-of-run ranges (sympy of parameters) the metrics check: the final SOC
         within the controller's window."""
-        return {"soc_final": self.controller.soc_window()}
+        return {"soc_final": self.energy_controller.soc_window()}
 
     def parameter_table(self) -> list[dict]:
         """Every parameter: path, default, unit, description, bounds."""

@@ -7,7 +7,7 @@ At each instant the stack power ``P`` minimises the equivalent hydrogen power::
     J(P) = mdot_H2(P) LHV + s P_batt(P)
     P_batt(P) = (P_motor - eta_fc P)/eta_b   discharging (P_batt > 0)
               = (P_motor - eta_fc P) eta_b   charging
-    s = clip(s0 + k_p (soc_target - SOC), s_min, s_max)
+    s = clip(s0 + k_p (soc_target - k_ke v^2 - SOC), s_min, s_max)
 
 with ``P_batt`` the battery terminal power and ``mdot_H2 LHV = i V_lhv`` the
 stack's hydrogen power (``V_lhv = N dH0/(2F)``, a signal of the stack). The stack
@@ -33,8 +33,12 @@ not offer.
 
 Modes (for the event log and the plots): Drive, Brake (regeneration up to the
 charge capability, the rest friction), Standstill (motor off). ECMS is
-charge-sustaining by its SOC feedback alone; ``s0`` is the inverse of a typical
-FC-path efficiency (choice, tuned on NEDC; see the README's gap table).
+charge-sustaining by its SOC feedback; the SOC it aims at is lowered by
+``k_ke v^2``, room for the kinetic energy regenerative braking will return (a
+vehicle at 120 km/h brings back about 3 % of this battery's charge), so a cycle
+that ends with a long stop does not end over-charged. ``s0`` is near the inverse
+of the stack's marginal efficiency at light load (choice, tuned for charge
+sustenance on NEDC, UDDS, HWFET and WLTC3b; see the README's gap table).
 """
 
 from __future__ import annotations
@@ -53,12 +57,16 @@ class ECMS(EnergyController):
     controller_name = "ecms"
     summary = "adaptive equivalent consumption minimisation (Paganelli 2002; Onori 2016)"
 
-    s0 = Parameter(2.6, "1", "equivalence factor at the SOC target (choice: ~1/(FC-path "
-                   "efficiency), tuned for charge sustenance on NEDC)", bounds=(0.1, 20.0))
+    s0 = Parameter(1.45, "1", "equivalence factor at the SOC target (choice: ~1/(marginal "
+                   "FC-path efficiency at light load), tuned so |delta SOC| <= 0.003 on NEDC, "
+                   "UDDS, HWFET and WLTC3b)", bounds=(0.1, 20.0))
     k_p = Parameter(40.0, "1", "equivalence factor change per unit SOC deviation (choice: "
                     "+0.4 at 1 % below target)", bounds=(0.0, 1e4))
     soc_target = Parameter(0.7, "1", "SOC the strategy sustains (choice: the initial 70 %)",
                            bounds=(0.0, 1.0))
+    k_ke = Parameter(3e-5, "s^2/m^2", "SOC target lowered per (m/s)^2 of speed: room for the "
+                     "kinetic energy braking returns (choice: ~eta_regen m/(2 E_batt Q))",
+                     bounds=(0.0, 1e-3))
     s_min = Parameter(0.5, "1", "lowest equivalence factor (choice)", bounds=(0.0, 20.0))
     s_max = Parameter(10.0, "1", "highest equivalence factor (choice)", bounds=(0.0, 100.0))
     soc_tolerance = Parameter(0.05, "1", "half-width of the SOC window around the target a "
@@ -69,7 +77,7 @@ class ECMS(EnergyController):
 
     mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
 
-    s_eq = Variable(2.6, "1", "equivalence factor s")
+    s_eq = Variable(1.45, "1", "equivalence factor s")
     i_dis = Variable(60.0, "A", "stack current of the discharging-branch optimum")
     i_chg = Variable(40.0, "A", "stack current of the charging-branch optimum")
     p_dis = Variable(5000.0, "W", "discharging-branch optimum stack power")
@@ -97,7 +105,8 @@ class ECMS(EnergyController):
         kink = self.p_motor.u / eta_f
         return super().equations() + [
             sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p
-                                                       * (self.soc_target - self.soc.u)))),
+                                                       * (self.soc_target - self.k_ke * self.speed.u ** 2
+                                                          - self.soc.u)))),
             self._stationarity(self.i_dis, eta_f / eta_b),
             self._stationarity(self.i_chg, eta_f * eta_b),
             sp.Eq(self.p_dis, self._stack_power(self.i_dis)),

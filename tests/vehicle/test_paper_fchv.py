@@ -89,16 +89,6 @@ def test_lower_initial_soc_costs_hydrogen(veh):
     assert lo["soc_initial"] == pytest.approx(0.65)
 
 
-def test_thresholds_move_the_mode_times(veh):
-    base = _ece(veh)
-    assert _ece(veh, **{"hcu.ap_threshold": 0.6})["time_in_Accel_FCBat_s"] <= \
-        base["time_in_Accel_FCBat_s"]
-    assert _ece(veh, **{"hcu.p_threshold": 10000.0})["time_in_Accel_FCBat_s"] <= \
-        _ece(veh, **{"hcu.p_threshold": 2000.0})["time_in_Accel_FCBat_s"]
-    assert _ece(veh, **{"hcu.v_threshold": 12.0})["time_in_Start_s"] > \
-        _ece(veh, **{"hcu.v_threshold": 2.0})["time_in_Start_s"]
-
-
 def test_soc_low_starts_power_fc(veh):
     # paper sec. 3.2: below SOC_low the HCU enters Power_FC, the battery is disabled
     # and the stack alone drives; with SOC_low under the initial SOC it never does

@@ -1,0 +1,151 @@
+"""The controller interface on the paper vehicle: a controller written here, the
+paper HCU's power split (paper sec. 3.2, Table 3), the battery limits every
+controller keeps, and ECMS's charge sustenance."""
+
+import warnings
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import fchv_dae as fd
+from fchv_dae.core import Assign, Discrete, Parameter, hysteresis
+from fchv_dae.hcu import EnergyController
+
+
+class Thermostat(EnergyController):
+    """Stack on at full nominal power below soc_on, off above soc_off (no registry)."""
+
+    soc_on = Parameter(0.62, "1", "stack on below this SOC", bounds=(0.0, 1.0))
+    soc_off = Parameter(0.64, "1", "stack off above this SOC", bounds=(0.0, 1.0))
+    mode = Discrete(1, "1", "thermostat state", labels={1: "Off", 2: "On"}, role="mode")
+    s_on = Discrete(0, "1", "stack on")
+
+    def equations(self):
+        on = sp.Eq(self.mode, 2)
+        return super().equations() + [
+            sp.Eq(self.tau_ref, sp.Piecewise((-self.regen_torque(), self.ap.u < 0),
+                                             (self.ap.u * self.t_avail, True))),
+            sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), self.ap.u < 0),
+                                                  (0, True))),
+            sp.Eq(self.p_fc_want, sp.Piecewise((self.p_fc_nominal.u, on), (0, True))),
+            sp.Eq(self.p_dc_max, self.eta_batt_path * self.p_batt_out_max()
+                  + self.eta_fc_path * sp.Piecewise((self.p_fc_nominal.u, on), (0, True))),
+            sp.Eq(self.motor_enable, 1),
+        ]
+
+    def events(self):
+        return super().events() + hysteresis("SOC<soc_on", self.s_on, -self.soc.u,
+                                             -self.soc_off, -self.soc_on) + [
+            Assign(self.mode, sp.Piecewise((2, sp.Eq(self.s_on, 1)), (1, True)))]
+
+
+def _quiet_sim(veh, cycle, **params):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fd.simulate(veh, cycle, params=params)
+
+
+def _in_mode(ds, name):
+    """Samples in mode ``name`` away from its switching instants (1 s margin)."""
+    a = ds["mode"].attrs
+    code = dict(zip(a["flag_meanings"].split(), a["flag_values"], strict=True))[name]
+    m = ds["mode"].values == code
+    steady = m & np.roll(m, 1) & np.roll(m, -1)
+    return steady
+
+
+def test_a_controller_defined_here_runs_in_the_paper_vehicle():
+    veh = fd.vehicles.paper_fchv(controller=Thermostat())
+    ds = _quiet_sim(veh, "ECE15", **{"battery.soc0": 0.63})
+    assert ds["mode"].attrs["flag_meanings"] == "Off On"
+    assert ds.attrs["time_in_On_s"] > 5 and ds.attrs["time_in_Off_s"] > 5
+    on = _in_mode(ds, "On")
+    # on: the stack gives its nominal power (the cap never bites at SOC < 0.64)
+    np.testing.assert_allclose(ds["p_fc"].values[on], ds.attrs["fc_nominal_power_w"],
+                               rtol=1e-6)
+    assert "controller.soc_on" in {r["path"] for r in veh.parameter_table()}
+
+
+@pytest.fixture(scope="module")
+def hcu_veh():
+    return fd.vehicles.paper_fchv()
+
+
+def test_power_fc_disables_the_battery(hcu_veh):
+    ds = _quiet_sim(hcu_veh, "ECE15", **{"battery.soc0": 0.58})
+    sel = _in_mode(ds, "Power_FC")
+    assert sel.sum() > 10
+    assert np.max(np.abs(ds["battery.i"].values[sel])) < 0.5
+
+
+def test_cruise_holds_the_battery_current_at_zero(hcu_veh):
+    # the paper's Table 3: P_fc = P_mot, battery off (recharge option off)
+    ds = _quiet_sim(hcu_veh, "NEDC", **{"hcu.cruise_recharge": 0})
+    sel = _in_mode(ds, "Cruise")
+    assert sel.sum() > 300
+    assert np.max(np.abs(ds["battery.i"].values[sel])) < 0.5
+
+
+def test_regeneration_within_the_charge_capability(hcu_veh):
+    ds = _quiet_sim(hcu_veh, "US06")
+    charge = -ds["p_batt"].values
+    assert charge.max() > 5e3  # US06 brakes hard: the limit is reached
+    assert np.all(charge <= ds["battery.p_chg_max"].values * (1 + 1e-6) + 1.0)
+
+
+@pytest.mark.parametrize("params", [
+    # the aggressive settings that used to end at SOC 0.964
+    {"battery.soc0": 0.79, "hcu.p_threshold": 1000.0, "hcu.ap_threshold": 0.1},
+    # a large stack run at nominal power most of the time (the study's corner)
+    {"stack.n_cells": 160, "hcu.p_threshold": 2000.0, "hcu.ap_threshold": 0.1,
+     "hcu.v_threshold": 2.0, "battery.soc0": 0.75},
+])
+def test_no_mode_charges_above_soc_up(hcu_veh, params):
+    ds = _quiet_sim(hcu_veh, "NEDC", **params)
+    assert float(ds["soc"].max()) <= 0.8 + 1e-3
+
+
+def test_battery_cannot_pass_full_charge():
+    # a controller that ignores the charge capability hits the battery's terminal event
+    from fchv_dae.errors import TerminalEventError
+
+    class Greedy(Thermostat):
+        def equations(self):
+            eqs = super().equations()
+            return [e for e in eqs if e.lhs != self.p_fc_ref] + [
+                sp.Eq(self.p_fc_ref, self.p_fc_max.u)]
+
+    veh = fd.vehicles.paper_fchv(controller=Greedy(soc_on=0.99, soc_off=1.5))
+    with pytest.raises(TerminalEventError, match="battery is full"):
+        _quiet_sim(veh, "ECE15", **{"battery.soc0": 0.97})
+
+
+def test_thresholds_move_the_mode_times(hcu_veh):
+    # EUDC: Accel_FCBat 56 s at the defaults (AP_th 0.3, P_th 8 kW); measured 17 s at
+    # AP_th 0.6 and 110 s at P_th 4 kW. Margins of ~2x around those, so the test fails
+    # if a threshold stops acting, not on solver noise.
+    base = _quiet_sim(hcu_veh, "EUDC").attrs["time_in_Accel_FCBat_s"]
+    high_ap = _quiet_sim(hcu_veh, "EUDC", **{"hcu.ap_threshold": 0.6}).attrs
+    low_p = _quiet_sim(hcu_veh, "EUDC", **{"hcu.p_threshold": 4000.0}).attrs
+    assert 30.0 < base
+    assert high_ap["time_in_Accel_FCBat_s"] < 0.5 * base
+    assert low_p["time_in_Accel_FCBat_s"] > 1.5 * base
+    slow = _quiet_sim(hcu_veh, "ECE15", **{"hcu.v_threshold": 12.0}).attrs
+    fast = _quiet_sim(hcu_veh, "ECE15", **{"hcu.v_threshold": 2.0}).attrs
+    assert slow["time_in_Start_s"] > fast["time_in_Start_s"] + 20.0
+
+
+@pytest.mark.parametrize("cycle", ["NEDC", "UDDS", "HWFET", "WLTC3b"])
+def test_ecms_is_charge_sustaining(cycle):
+    ds = _quiet_sim(fd.vehicles.paper_fchv(controller="ecms"), cycle)
+    assert abs(ds.attrs["delta_soc"]) <= 0.01
+    assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
+    assert ds.attrs["trace_rmse_kmh"] < 0.05
+
+
+def test_unknown_controller_is_a_clear_error():
+    from fchv_dae.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="did you mean 'ecms'"):
+        fd.vehicles.paper_fchv(controller="ecsm")
