@@ -94,7 +94,7 @@ class Battery(Component):
     i = Variable(0.0, "A", "battery current (> 0 discharging)")
     v = Variable(210.0, "V", "terminal voltage V_batt", role="v_batt")
     e = Variable(210.0, "V", "no-load voltage E")
-    soc = Variable(0.7, "1", "state of charge (fraction)", role="soc")
+    soc = Variable(0.7, "1", "battery state of charge", role="soc")
     p_elec = Variable(0.0, "W", "terminal power V_batt*i (> 0 discharging)", role="p_batt")
     p_dis_max = Variable(12980.0, "W", "discharge power capability v_min*(E - v_min)/R")
     p_chg_max = Variable(9000.0, "W", "charge power capability v_max*(v_max - E)/R, tapered")
