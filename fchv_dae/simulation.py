@@ -96,7 +96,7 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     cycle : DriveCycle or str
         A cycle object or a name for :func:`fchv_dae.cycles.get`.
     params : dict, optional
-        Parameter values by dotted path, e.g. ``{"stack.n_cells": 110}``.
+        Parameter values by dotted path (``fchv params`` lists them).
     output_step : float
         Output sampling [s].
     """
@@ -124,4 +124,7 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         "fchv_dae_version": __version__,
         "user_parameters": json.dumps(p, sort_keys=True),
     })
+    describe = getattr(vehicle, "provenance", None)
+    if describe is not None:
+        ds.attrs.update(describe())
     return ds

@@ -48,6 +48,12 @@ class FCHV(System):
     def assertions(self):
         return self.energy_controller.stack_assertions(self.stack)
 
+    def provenance(self) -> dict:
+        """Dataset attributes that say what was simulated (the controller)."""
+        ctrl = self.energy_controller
+        return {"controller": type(ctrl).controller_name or type(ctrl).__name__,
+                "controller_class": f"{type(ctrl).__module__}.{type(ctrl).__qualname__}"}
+
     def expected_ranges(self) -> dict:
         """End-of-run ranges (sympy of parameters) the metrics check: the final SOC
         within the controller's window."""
