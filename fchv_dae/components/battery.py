@@ -42,7 +42,6 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core import (
-    POSITIVE,
     Component,
     Constant,
     Parameter,
@@ -65,25 +64,25 @@ class Battery(Component):
     p_chg_max_out = Port(RealSignal, "charge power capability at v_max [W]")
 
     E0 = Parameter(214.023, "V", "battery constant voltage (paper Fig. 4)", bounds=(1.0, 2000.0))
-    R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=POSITIVE)
-    K = Parameter(3.125, "V", "polarisation voltage (paper Fig. 4)", bounds=(0.0, None))
+    R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=(1e-6, 100.0))
+    K = Parameter(3.125, "V", "polarisation voltage (paper Fig. 4)", bounds=(0.0, 500.0))
     A = Parameter(24.0, "V", "exponential zone amplitude (paper Fig. 4)", bounds=(0.0, 500.0))
     B = Parameter(2.3077, "1/(A*h)", "exponential zone time constant inverse (paper Fig. 4)",
                   bounds=(0.0, 1e3))
     Q_rated = Parameter(6.5, "A*h", "rated capacity (paper Table 1)", bounds=(0.01, 1e4))
     q_factor = Parameter(1.05, "1", "maximum/rated capacity (paper SOC equation)",
                          bounds=(1.0, 2.0))
-    soc0 = Parameter(0.7, "1", "initial state of charge (choice: 70 %, the paper's Fig. 13 "
-                     "start)", bounds=(0.0, 1.0))
+    soc0 = Parameter(0.7, "1", "initial state of charge (choice: 70 %, mid-way between the "
+                     "HCU's SOC_low and SOC_up)", bounds=(0.0, 1.0))
     soc_min = Parameter(0.01, "1", "SOC at which the simulation stops: battery empty (choice)",
                         bounds=(0.0, 1.0))
     v_min = Parameter(150.0, "V", "minimum terminal voltage under load (cut-off) for the "
                       "discharge power capability (choice: 0.75 x 200 V nominal, the lowest "
                       "voltage of the paper's Fig. 4 discharge curve); must stay above E/2 "
-                      "(~105 V), the matched-load fold", bounds=POSITIVE)
+                      "(~105 V), the matched-load fold", bounds=(1.0, 2000.0))
     v_max = Parameter(255.0, "V", "highest terminal voltage while charging, for the charge "
                       "power capability (choice: 1.53 V per NiMH cell x 167 cells of the "
-                      "200 V pack)", bounds=POSITIVE)
+                      "200 V pack)", bounds=(1.0, 2000.0))
     soc_taper = Parameter(0.05, "1", "last share of charge over which the charge capability "
                           "falls to zero (choice: constant-voltage end of charge)",
                           bounds=(1e-3, 0.5))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import Component, Parameter, Pin, Port, RealSignal, Variable, der
 
 
 class _TwoSided(Component):
@@ -72,8 +72,8 @@ class BidirectionalConverter(_TwoSided):
     ``p_low - p_high`` is >= 0 in both directions.
     """
 
-    v_bus = Parameter(500.0, "V", "regulated DC bus voltage (paper Table 1)", bounds=POSITIVE)
-    p_smooth = Parameter(50.0, "W", "width of the direction blend (choice)", bounds=POSITIVE)
+    v_bus = Parameter(500.0, "V", "regulated DC bus voltage (paper Table 1)", bounds=(10.0, 2000.0))
+    p_smooth = Parameter(50.0, "W", "width of the direction blend (choice)", bounds=(1e-3, 1e4))
 
     def equations(self):
         s = (1 + sp.tanh(self.p_high / self.p_smooth)) / 2

@@ -26,10 +26,11 @@ class VariableRatioGear(Component):
     speed = Port(RealSignal, "vehicle speed [m/s]")
     ratio_out = Port(RealSignal, "current ratio [-]")
 
-    ratio0 = Parameter(5.0, "1", "ratio at standstill (paper Fig. 7)")
-    ratio_slope = Parameter(1 / 30, "h/km", "ratio decrease per km/h (paper Fig. 7)")
+    ratio0 = Parameter(5.0, "1", "ratio at standstill (paper Fig. 7)", bounds=(0.1, 50.0))
+    ratio_slope = Parameter(1 / 30, "h/km", "ratio decrease per km/h (paper Fig. 7)",
+                            bounds=(0.0, 1.0))
     ratio_min = Parameter(0.5, "1", "lower limit of the ratio above 135 km/h (choice)",
-                          bounds=(1e-3, None))
+                          bounds=(1e-3, 50.0))
     kmh_per_mps = Constant(3.6, "(km/h)/(m/s)", "unit conversion")
 
     ratio = Variable(5.0, "1", "gear ratio w_a/w_b")

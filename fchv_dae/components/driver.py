@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Input, Parameter, Port, RealSignal, Variable, When, der
+from ..core import Component, Input, Parameter, Port, RealSignal, Variable, When, der
 
 
 class Driver(Component):
@@ -42,21 +42,21 @@ class Driver(Component):
     ap_out = Port(RealSignal, "accelerator/decelerator pedal AP [-]")
     v_ref = Input(unit="m/s", description="drive schedule speed", role="speed_ref")
 
-    kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0, None))
-    ki = Parameter(711.0, "N/m", "integral gain (kp/2 s; choice)", bounds=(0, None))
-    k_aw = Parameter(2.0, "1/s", "anti-windup back-calculation rate (choice)", bounds=(0, None))
+    kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0.0, 1e6))
+    ki = Parameter(711.0, "N/m", "integral gain (kp/2 s; choice)", bounds=(0.0, 1e6))
+    k_aw = Parameter(2.0, "1/s", "anti-windup back-calculation rate (choice)", bounds=(0.0, 1e3))
     m_est = Parameter(711.1, "kg", "driver's estimate of the equivalent mass (choice)",
-                      bounds=(0, None))
+                      bounds=(1.0, 1e5))
     c_aero_est = Parameter(0.24, "kg/m", "driver's estimate of Cd*A*rho/2 (choice)",
-                           bounds=(0, None))
+                           bounds=(0.0, 100.0))
     f_roll_est = Parameter(61.8, "N", "driver's estimate of rolling resistance (choice)",
-                           bounds=(0, None))
+                           bounds=(0.0, 1e5))
     f_brake_max = Parameter(5500.0, "N", "braking force at AP = -1 (0.8 g at 700 kg; choice)",
-                            bounds=POSITIVE)
+                            bounds=(1.0, 1e6))
     v_stop = Parameter(0.05, "m/s", "schedule speed below which the integrator resets",
-                       bounds=(0, None))
+                       bounds=(0.0, 5.0))
     v_ff = Parameter(0.1, "m/s", "speed scale of the feed-forward rolling sign (choice)",
-                     bounds=POSITIVE)
+                     bounds=(1e-3, 10.0))
 
     xi = Variable(0.0, "N", "integral action")
     error = Variable(0.0, "m/s", "speed error v_ref - v")

@@ -38,7 +38,6 @@ import math
 import sympy as sp
 
 from ..core import (
-    POSITIVE,
     Component,
     Constant,
     Parameter,
@@ -109,18 +108,20 @@ class FuelCellStack(Component):
                         integer=True)
     # per-cell calibration (datasheet form), from the 65-cell preset
     r_cell = Parameter(0.07833 / 65, "ohm", "ohmic resistance per cell (preset R_ohm/65)",
-                       bounds=(0.0, None))
-    i_nom = Parameter(133.3, "A", "nominal current (preset datasheet)", bounds=POSITIVE)
-    v_nom_cell = Parameter(45.0 / 65, "V", "cell voltage at nominal current (preset)")
-    i_max = Parameter(225.0, "A", "maximum current (preset datasheet)", bounds=POSITIVE)
-    v_max_cell = Parameter(37.0 / 65, "V", "cell voltage at maximum current (preset)")
+                       bounds=(0.0, 1.0))
+    i_nom = Parameter(133.3, "A", "nominal current (preset datasheet)", bounds=(1e-3, 1e4))
+    v_nom_cell = Parameter(45.0 / 65, "V", "cell voltage at nominal current (preset)",
+                           bounds=(0.1, 1.3))
+    i_max = Parameter(225.0, "A", "maximum current (preset datasheet)", bounds=(1e-3, 1e4))
+    v_max_cell = Parameter(37.0 / 65, "V", "cell voltage at maximum current (preset)",
+                           bounds=(0.1, 1.3))
     td = Parameter(1.0, "s", "response time Td of the activation voltage (preset ~1 s)",
-                   bounds=POSITIVE)
-    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice)", bounds=POSITIVE)
+                   bounds=(1e-3, 100.0))
+    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice)", bounds=(1e-9, 1.0))
     # gas conditions (preset nominal) and calibrated electrochemical constants
-    T = Parameter(338.15, "K", "stack temperature (preset 65 degC)", bounds=POSITIVE)
-    p_fuel = Parameter(1.5, "bar", "fuel supply pressure (preset)", bounds=POSITIVE)
-    p_air = Parameter(1.0, "bar", "air supply pressure (preset)", bounds=POSITIVE)
+    T = Parameter(338.15, "K", "stack temperature (preset 65 degC)", bounds=(273.15, 473.15))
+    p_fuel = Parameter(1.5, "bar", "fuel supply pressure (preset)", bounds=(0.1, 10.0))
+    p_air = Parameter(1.0, "bar", "air supply pressure (preset)", bounds=(0.1, 10.0))
     x_h2 = Parameter(0.9995, "1", "H2 fraction in fuel (preset 99.95 %)", bounds=(0.0, 1.0))
     y_o2 = Parameter(0.21, "1", "O2 fraction in air (preset 21 %)", bounds=(0.0, 1.0))
     w_h2o = Parameter(0.01, "1", "H2O fraction in air (preset 1 %)", bounds=(0.0, 1.0))
@@ -128,10 +129,11 @@ class FuelCellStack(Component):
                      bounds=(0.0, 0.999))
     u_o2 = Parameter(0.601, "1", "O2 utilisation at nominal current: 60000RTNi/(2zF P V y) "
                      "with 300 lpm air (preset)", bounds=(0.0, 0.999))
-    z = Parameter(2.0, "1", "electrons per H2 molecule", bounds=POSITIVE)
-    kc = Parameter(1.0, "1", "voltage constant at nominal conditions (calibrated)")
-    alpha = Parameter(0.5, "1", "charge transfer coefficient (calibrated)", bounds=POSITIVE)
-    dG = Parameter(0.0, "J/mol", "activation energy barrier (calibrated)")
+    z = Parameter(2.0, "1", "electrons per H2 molecule", bounds=(1.0, 4.0))
+    kc = Parameter(1.0, "1", "voltage constant at nominal conditions (calibrated)",
+                   bounds=(0.1, 2.0))
+    alpha = Parameter(0.5, "1", "charge transfer coefficient (calibrated)", bounds=(0.01, 1.0))
+    dG = Parameter(0.0, "J/mol", "activation energy barrier (calibrated)", bounds=(-1e6, 1e6))
     F = Constant(F_FARADAY, "C/mol", "Faraday constant")
     R = Constant(R_GAS, "J/(mol*K)", "gas constant")
     k_B = Constant(K_BOLTZMANN, "J/K", "Boltzmann constant")

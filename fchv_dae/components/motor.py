@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Flange, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import Component, Flange, Parameter, Pin, Port, RealSignal, Variable, der
 
 
 class PMSM(Component):
@@ -48,17 +48,17 @@ class PMSM(Component):
     p_elec_out = Port(RealSignal, "electrical power drawn [W]")
     w_out = Port(RealSignal, "shaft speed [rad/s]")
 
-    p_max = Parameter(35e3, "W", "rated power (paper Table 1)", bounds=POSITIVE)
+    p_max = Parameter(35e3, "W", "rated power (paper Table 1)", bounds=(100.0, 1e6))
     t_peak = Parameter(400.0, "N*m", "peak torque (read off paper Fig. 12; choice)",
-                       bounds=POSITIVE)
-    k_cu = Parameter(0.03, "W/(N*m)^2", "copper loss coefficient (choice)", bounds=(0, None))
-    k_fe = Parameter(3.0, "W*s/rad", "iron loss coefficient (choice)", bounds=(0, None))
+                       bounds=(1.0, 1e4))
+    k_cu = Parameter(0.03, "W/(N*m)^2", "copper loss coefficient (choice)", bounds=(0.0, 10.0))
+    k_fe = Parameter(3.0, "W*s/rad", "iron loss coefficient (choice)", bounds=(0.0, 1e3))
     k_fw = Parameter(0.003, "W*s^2/rad^2", "friction and windage coefficient (choice)",
-                     bounds=(0, None))
+                     bounds=(0.0, 1.0))
     p_0 = Parameter(300.0, "W", "constant inverter/control loss when enabled (choice)",
-                    bounds=(0, None))
+                    bounds=(0.0, 1e4))
     w_eps = Parameter(1.0, "rad/s", "smoothing of |w| near standstill (choice)",
-                      bounds=POSITIVE)
+                      bounds=(1e-3, 100.0))
 
     w = Variable(0.0, "rad/s", "shaft speed")
     tau = Variable(0.0, "N*m", "shaft torque delivered (> 0 motor, < 0 generator)")

@@ -26,7 +26,6 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core import (
-    POSITIVE,
     Component,
     Flange,
     Input,
@@ -55,14 +54,17 @@ class Wheel(Component):
     Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
                    bounds=(0.01, 100.0))
     re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=(0.1, 1.5))
-    B = Parameter(10.0, "1", "magic formula stiffness factor (SimDriveline default)")
-    C = Parameter(1.9, "1", "magic formula shape factor (SimDriveline default)")
-    D = Parameter(1.0, "1", "magic formula peak factor, i.e. peak friction (default)")
-    E = Parameter(0.97, "1", "magic formula curvature factor (SimDriveline default)")
+    B = Parameter(10.0, "1", "magic formula stiffness factor (SimDriveline default)",
+                  bounds=(0.1, 100.0))
+    C = Parameter(1.9, "1", "magic formula shape factor (SimDriveline default)", bounds=(0.1, 5.0))
+    D = Parameter(1.0, "1", "magic formula peak factor, i.e. peak friction (default)",
+                  bounds=(0.05, 2.0))
+    E = Parameter(0.97, "1", "magic formula curvature factor (SimDriveline default)",
+                  bounds=(-10.0, 1.0))
     v_eps = Parameter(0.5, "m/s", "slip regularisation speed at standstill (choice)",
-                      bounds=POSITIVE)
+                      bounds=(1e-3, 10.0))
     w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
-                        bounds=POSITIVE)
+                        bounds=(1e-3, 100.0))
 
     w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
     v = Variable(0.0, "m/s", "vehicle speed at the hub")
@@ -118,10 +120,10 @@ class VehicleBody(Component):
                     "table, a typical passenger-car tyre, so results compare with other "
                     "tools)", bounds=(0.0, 0.1))
     v_rr = Parameter(0.1, "m/s", "speed scale of the rolling-resistance tanh sign (choice)",
-                     bounds=POSITIVE)
+                     bounds=(1e-3, 10.0))
     n_wheels = Parameter(2.0, "1", "wheels sharing the load (paper Fig. 6: two tyres)",
-                         bounds=POSITIVE)
-    v0 = Parameter(0.0, "m/s", "initial speed")
+                         bounds=(1, 24))
+    v0 = Parameter(0.0, "m/s", "initial speed", bounds=(0.0, 100.0))
 
     v = Variable("v0", "m/s", "longitudinal velocity Vx", role="speed")
     distance = Variable(0.0, "m", "distance travelled", role="distance")

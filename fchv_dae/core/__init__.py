@@ -27,7 +27,8 @@ from .symbols import (
 )
 
 __all__ = [
-    "analyse", "Assign", "Constant", "ENERGY_ROLES", "cached_model", "compile_model", "CompiledModel", "Component",
+    "analyse", "Assign", "Constant", "ENERGY_ROLES", "cached_model", "compile_model",
+    "CompiledModel", "Component",
     "Connector", "der", "Discrete", "Flange", "FlatEquation", "FlatSystem", "flatten",
     "hysteresis", "Input", "Parameter", "Pin", "Port", "POSITIVE", "RealSignal", "save_netcdf",
     "simulate", "SolverOptions", "Structure", "System", "TFlange", "time", "Variable", "VarInfo",

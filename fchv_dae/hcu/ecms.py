@@ -103,10 +103,9 @@ class ECMS(EnergyController):
         brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
         eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
         kink = self.p_motor.u / eta_f
+        soc_gap = self.soc_target - self.k_ke * self.speed.u ** 2 - self.soc.u
         return super().equations() + [
-            sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p
-                                                       * (self.soc_target - self.k_ke * self.speed.u ** 2
-                                                          - self.soc.u)))),
+            sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p * soc_gap))),
             self._stationarity(self.i_dis, eta_f / eta_b),
             self._stationarity(self.i_chg, eta_f * eta_b),
             sp.Eq(self.p_dis, self._stack_power(self.i_dis)),

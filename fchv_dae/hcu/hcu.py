@@ -53,9 +53,13 @@ mode can deliver: ``eta_batt min(p_batt_max, P_dis)`` (not in Power_FC) plus
 ``eta_fc`` times P_nom (Accel_FCBat without boost) or P_max (Accel_FCBat with
 boost, Cruise, Power_FC).
 
-Deliberate departures from the paper's literal rules are parameters whose value
-0 is the paper's rule: ``accel_boost``, ``cruise_recharge`` and (interface)
-``ap_power_limited``. Thresholds: ``ap_threshold`` [-], ``v_threshold`` [m/s],
+Where the paper leaves a choice or we depart from its literal rule, a 0/1
+parameter says which (0 is the paper's Table 3 / Fig. 12 rule):
+``accel_boost`` (default 1, a departure: on US06 the largest trace miss falls from
+6.5 to 4.2 km/h), ``cruise_recharge`` (default 1, the paper's recharge option of
+sec. 3.1; 0 is Table 3's zero battery current) and, in the interface,
+``ap_power_limited`` (default 0, the paper's T_max(w) denominator of AP).
+Measured on NEDC and US06 for each setting: the README. Thresholds: ``ap_threshold`` [-], ``v_threshold`` [m/s],
 ``p_threshold`` [W], ``soc_low`` and ``soc_high`` as fractions (0-1).
 """
 

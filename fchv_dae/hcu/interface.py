@@ -38,7 +38,7 @@ Shared logic (every controller inherits it; the equations are in
 :meth:`EnergyController.equations`)::
 
     T_avail   = min(T_max, k_margin (p_batt_max + eta_fc P_fc_nom)/|w|,
-                    f_traction_max re/ratio)      (power term: ap_power_limited = 1)
+                    f_traction_max re/ratio)      (power term only if ap_power_limited = 1)
     T_regen   = (1 - s_full) min(T_max, (P_chg/eta_batt)/|w|)
     P_fc_ref <= (P_motor + (1 - s_full) P_chg/eta_batt)/eta_fc
 
@@ -135,10 +135,11 @@ class EnergyController(Component):
                                bounds=POSITIVE)
     wheel_radius = Parameter(0.3, "m", "wheel radius (paper Table 2; bound to the wheel's)",
                              bounds=POSITIVE)
-    ap_power_limited = Parameter(1, "1", "1: the AP denominator T_avail is also limited by "
-                                 "the power the sources can give, k_margin (p_batt_max + eta_fc "
-                                 "P_nom)/|w| (choice: full pedal then asks for what can be "
-                                 "delivered); 0: the paper's motor envelope T_max(w) (Fig. 12)",
+    ap_power_limited = Parameter(0, "1", "0: the AP denominator T_avail is the motor envelope "
+                                 "T_max(w) (paper Fig. 12), the DC-link limit then caps what "
+                                 "is delivered; 1: also limited by k_margin (p_batt_max + eta_fc "
+                                 "P_nom)/|w| (choice of earlier versions: on US06 it asks less "
+                                 "than the sources can give, trace miss 6.8 vs 4.2 km/h)",
                                  bounds=(0, 1), integer=True)
     k_motor_margin = Parameter(0.85, "1", "share of the available electrical power given "
                                "to the shaft (margin for motor losses; choice)",

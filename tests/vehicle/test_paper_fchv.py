@@ -59,10 +59,9 @@ def test_nedc_outputs_and_netcdf(nedc, tmp_path):
         assert np.all(np.isfinite(nedc[name].values)), name
     assert nedc["mode"].attrs["flag_meanings"].split()[0] == "Start"
     assert -1.0 <= nedc["ap"].min() and nedc["ap"].max() <= 1.0
-    # the paper's Fig. 8: AP over NEDC between about -0.2 and 0.6. Our AP is relative
-    # to the torque the sources can deliver (HCU power limit), which is below the bare
-    # motor envelope at 100-120 km/h, so the EUDC peak reaches ~0.82.
-    assert -0.3 < nedc["ap"].min() < -0.1 and 0.4 < nedc["ap"].max() < 0.9
+    # the paper's Fig. 8: AP over NEDC between about -0.2 and 0.6 (AP relative to the
+    # motor envelope T_max(w), Fig. 12; measured -0.18 and 0.50)
+    assert -0.3 < nedc["ap"].min() < -0.1 and 0.4 < nedc["ap"].max() < 0.65
     # the bus is held at 500 V by the battery converter
     np.testing.assert_allclose(nedc["batt_conv.v_high"].values, 500.0, rtol=1e-9)
     path = tmp_path / "nedc.nc"
