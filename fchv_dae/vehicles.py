@@ -159,6 +159,8 @@ def paper_fchv(n_cells: int = 117, controller="hcu") -> FCHV:
     c(v.battery.soc_out, ctrl.soc)
     c(v.battery.p_dis_max_out, ctrl.p_batt_dis)
     c(v.battery.p_chg_max_out, ctrl.p_batt_chg)
+    c(v.battery.e_out, ctrl.batt_e)
+    c(v.battery.r_out, ctrl.batt_r)
     c(v.motor.t_max_out, ctrl.t_max)
     c(v.motor.p_elec_out, ctrl.p_motor)
     c(v.motor.w_out, ctrl.w_motor)

@@ -31,7 +31,8 @@ fill the pack past SOC 1. Terminal events stop the simulation with
 controller ignored the charge capability).
 
 Connectors: p, n (Pin; discharge current flows out of p), soc_out, p_dis_max_out,
-p_chg_max_out (RealSignal outputs). States: it [A*h],
+p_chg_max_out, e_out, r_out (RealSignal outputs; the last two let a model-based
+controller predict the battery current). States: it [A*h],
 e_chem [J] (open-circuit energy delivered, integral of E*i), e_loss [J]
 (R*i^2). Parameters: E0 [V], R [ohm], K [V], A [V], B [1/(A*h)], Q_rated
 [A*h], q_factor [-], soc0 [-], soc_min [-], v_min [V], v_max [V], soc_taper [-].
@@ -62,6 +63,8 @@ class Battery(Component):
     soc_out = Port(RealSignal, "state of charge [-]")
     p_dis_max_out = Port(RealSignal, "discharge power capability at v_min [W]")
     p_chg_max_out = Port(RealSignal, "charge power capability at v_max [W]")
+    e_out = Port(RealSignal, "no-load voltage E [V] (for model-based controllers)")
+    r_out = Port(RealSignal, "internal resistance R [ohm] (for model-based controllers)")
 
     E0 = Parameter(214.023, "V", "battery constant voltage (paper Fig. 4)", bounds=(1.0, 2000.0))
     R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=(1e-6, 100.0))
@@ -124,6 +127,8 @@ class Battery(Component):
             sp.Eq(self.p_chg_max, sp.Max(self.v_max * (self.v_max - self.e) / self.R, 0)
                   * sp.Min(1, sp.Max(0, (1 - self.soc) / self.soc_taper))),
             sp.Eq(self.p_chg_max_out.u, self.p_chg_max),
+            sp.Eq(self.e_out.u, self.e),
+            sp.Eq(self.r_out.u, self.R),
         ]
 
     def assertions(self):

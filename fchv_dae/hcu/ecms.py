@@ -4,32 +4,36 @@ Strategies*, Springer 2016, ch. 5), adaptive equivalence factor.
 
 At each instant the stack power ``P`` minimises the equivalent hydrogen power::
 
-    J(P) = mdot_H2(P) LHV + s P_batt(P)
-    P_batt(P) = (P_motor - eta_fc P)/eta_b   discharging (P_batt > 0)
-              = (P_motor - eta_fc P) eta_b   charging
-    s = clip(s0 + k_p (soc_target - k_ke v^2 - SOC), s_min, s_max)
+    J(P)   = mdot_H2(P) LHV + s E j(P)
+    P_t(P) = (P_motor - eta_fc P)/eta_b   discharging (P_t > 0)
+           = (P_motor - eta_fc P) eta_b   charging
+    j      = (E - sqrt(E^2 - 4 R P_t))/(2 R)     battery current for P_t
+    s      = clip(s0 + k_p (soc_target - k_ke v^2 - SOC), s_min, s_max)
 
-with ``P_batt`` the battery terminal power and ``mdot_H2 LHV = i V_lhv`` the
-stack's hydrogen power (``V_lhv = N dH0/(2F)``, a signal of the stack). The stack
-curve is its own static one, ``P(i) = i (e_oc - tafel ln(i/i0) - r i)`` (the
-activation state at equilibrium), so ``J`` is convex in ``P`` and its minimiser
-is where the marginal hydrogen power equals ``s`` times the marginal battery
-power. ``dP/di = e_oc - tafel (1 + ln(i/i0)) - 2 r i`` gives, for each branch's
-slope ``k`` (``eta_fc/eta_b`` discharging, ``eta_fc eta_b`` charging), the
-stationarity condition
+``E j`` is the battery's *chemical* power (its no-load voltage times current), so
+the cost includes the battery's own resistive loss ``R j^2`` as well as the
+converters', and ``mdot_H2 LHV = i V_lhv`` is the stack's hydrogen power
+(``V_lhv = N dH0/(2F)``). The stack curve is its own static one, ``P(i) =
+i (e_oc - tafel ln(i/i0) - r i)`` (the activation state at equilibrium). ``J``
+is convex in ``P`` (``E j`` is convex increasing in ``P_t``, ``P_t`` convex
+piecewise linear in ``P``), so its minimiser is where the marginal hydrogen power
+equals ``s`` times the marginal chemical battery power. With ``dP/di = e_oc -
+tafel (1 + ln(i/i0)) - 2 r i`` and ``d(E j)/dP_t = E/sqrt(E^2 - 4 R P_t)`` the
+condition on each branch (slope ``k``: ``eta_fc/eta_b`` discharging,
+``eta_fc eta_b`` charging) is
 
-    tafel ln(i_k/i0) + 2 r i_k = e_oc - tafel - V_lhv/(s k)
+    e_oc - tafel (1 + ln(i_k/i0)) - 2 r i_k = V_lhv sqrt(E^2 - 4 R P_t(i_k)) / (s k E)
 
-solved for the stack current ``i_k`` as an implicit algebraic equation of the
-DAE (monotone in ``i_k``, so IDAS's Newton converges from any start; ``ln`` uses
-the smooth ``max(i, i0)`` of the stack). The two branch optima bracket the
-kink ``P_motor/eta_fc`` (battery idle) and the convex minimiser is
-``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``, then clipped to the stack's
-range and the battery's discharge limit, and capped by the interface's charge
-limit. Why not a table: an implicit equation follows every stack parameter
-(``n_cells``, temperature, pressures) a study sets, with no table to rebuild;
-why not a closed form: the optimum is a Lambert-W expression that CasADi does
-not offer.
+an implicit algebraic equation of the DAE for the stack current ``i_k`` whose
+residual falls strictly with ``i_k`` (IDAS's Newton converges from any start;
+``ln`` uses the stack's smooth ``max(i, i0)``; the square root's argument is
+kept above ``(E/20)^2``, beyond the battery's fold). The two branch optima
+bracket the kink ``P_motor/eta_fc`` (battery idle) and the convex minimiser is
+``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``, then clipped to the stack's range
+and the battery's discharge limit, and capped by the interface's charge limit.
+Why not a table: the implicit equations follow every stack and battery
+parameter a study sets, with no table to rebuild; why not a closed form: the
+optimum is not elementary (Lambert-W at best) and CasADi has no such function.
 
 Modes (for the event log and the plots): Drive, Brake (regeneration up to the
 charge capability, the rest friction), Standstill (motor off). ECMS is
@@ -93,11 +97,22 @@ class ECMS(EnergyController):
         return sp.Max(0, i * (self.fc_e_oc.u - self.fc_tafel.u * sp.log(ie / i0)
                              - self.fc_r.u * i))
 
-    def _stationarity(self, i, k):
+    def _battery_root(self, p_stack, discharging):
+        """sqrt(E^2 - 4 R P_t) for the battery terminal power P_t left by p_stack."""
+        eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
+        bus = self.p_motor.u - eta_f * p_stack
+        p_t = bus / eta_b if discharging else bus * eta_b
+        e, r = self.batt_e.u, self.batt_r.u
+        return sp.sqrt(sp.Max(e ** 2 - 4 * r * p_t, e ** 2 / 400))
+
+    def _stationarity(self, i, discharging):
         i0, eps = self.fc_i0.u, self.i_smooth
         ie = (i + i0 + sp.sqrt((i - i0) ** 2 + eps ** 2)) / 2
-        rhs = self.fc_e_oc.u - self.fc_tafel.u - self.fc_v_lhv.u / (self.s_eq * k)
-        return sp.Eq(self.fc_tafel.u * sp.log(ie / i0) + 2 * self.fc_r.u * i, rhs)
+        eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
+        k = eta_f / eta_b if discharging else eta_f * eta_b
+        slope = self.fc_e_oc.u - self.fc_tafel.u * (1 + sp.log(ie / i0)) - 2 * self.fc_r.u * i
+        root = self._battery_root(self._stack_power(i), discharging)
+        return sp.Eq(slope, self.fc_v_lhv.u * root / (self.s_eq * k * self.batt_e.u))
 
     def equations(self):
         brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
@@ -106,8 +121,8 @@ class ECMS(EnergyController):
         soc_gap = self.soc_target - self.k_ke * self.speed.u ** 2 - self.soc.u
         return super().equations() + [
             sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p * soc_gap))),
-            self._stationarity(self.i_dis, eta_f / eta_b),
-            self._stationarity(self.i_chg, eta_f * eta_b),
+            self._stationarity(self.i_dis, True),
+            self._stationarity(self.i_chg, False),
             sp.Eq(self.p_dis, self._stack_power(self.i_dis)),
             sp.Eq(self.p_chg, self._stack_power(self.i_chg)),
             sp.Eq(self.p_opt, sp.Min(self.p_dis, sp.Max(self.p_chg, kink))),

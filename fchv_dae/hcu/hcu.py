@@ -59,8 +59,9 @@ parameter says which (0 is the paper's Table 3 / Fig. 12 rule):
 6.5 to 4.2 km/h), ``cruise_recharge`` (default 1, the paper's recharge option of
 sec. 3.1; 0 is Table 3's zero battery current) and, in the interface,
 ``ap_power_limited`` (default 0, the paper's T_max(w) denominator of AP).
-Measured on NEDC and US06 for each setting: the README. Thresholds: ``ap_threshold`` [-], ``v_threshold`` [m/s],
-``p_threshold`` [W], ``soc_low`` and ``soc_high`` as fractions (0-1).
+Measured on NEDC and US06 for each setting: the README. Thresholds:
+``ap_threshold`` [-], ``v_threshold`` [m/s], ``p_threshold`` [W], ``soc_low`` and
+``soc_high`` as fractions (0-1).
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ Signals into the controller (RealSignal ports, SI units)::
     p_fc_nominal  stack nominal power, p_fc_max its maximum power             [W]
     p_batt_dis    battery discharge capability v_min (E - v_min)/R            [W]
     p_batt_chg    battery charge capability v_max (v_max - E)/R (tapered full)[W]
+    batt_e, batt_r   the battery's no-load voltage E and resistance R    [V, ohm]
     fc_e_oc, fc_tafel, fc_i0, fc_r   the stack's static polarisation curve
                   V(i) = e_oc - tafel ln(i/i0) - r i                          [V, V, A, ohm]
     fc_v_lhv      hydrogen LHV power per stack ampere N dH0/(2F)              [V]
@@ -63,8 +64,8 @@ from ..core.events import hysteresis
 REGISTRY: dict[str, type] = {}
 
 INPUTS = ("ap", "speed", "w_motor", "t_max", "ratio", "soc", "p_motor", "p_fc_nominal",
-          "p_fc_max", "p_batt_dis", "p_batt_chg", "fc_e_oc", "fc_tafel", "fc_i0", "fc_r",
-          "fc_v_lhv")
+          "p_fc_max", "p_batt_dis", "p_batt_chg", "batt_e", "batt_r", "fc_e_oc", "fc_tafel",
+          "fc_i0", "fc_r", "fc_v_lhv")
 OUTPUTS = ("tau_ref_out", "brake_out", "p_fc_ref_out", "motor_enable_out", "p_dc_max_out",
            "f_drive_max_out")
 
@@ -98,6 +99,8 @@ class EnergyController(Component):
     p_fc_max = Port(RealSignal, "stack maximum power [W]")
     p_batt_dis = Port(RealSignal, "battery discharge power capability [W]")
     p_batt_chg = Port(RealSignal, "battery charge power capability [W]")
+    batt_e = Port(RealSignal, "battery no-load voltage E [V]")
+    batt_r = Port(RealSignal, "battery internal resistance [ohm]")
     fc_e_oc = Port(RealSignal, "stack open-circuit voltage [V]")
     fc_tafel = Port(RealSignal, "stack Tafel slope N*A [V]")
     fc_i0 = Port(RealSignal, "stack exchange current [A]")

@@ -50,7 +50,8 @@ class Const(Component):
 
 
 CONST = {"w_motor": 200.0, "t_max": 100.0, "ratio": 2.0, "p_fc_nominal": 10800.0,
-         "p_fc_max": 12800.0, "p_batt_dis": 12000.0, "p_batt_chg": 9000.0, "fc_e_oc": 117.0,
+         "p_fc_max": 12800.0, "p_batt_dis": 12000.0, "p_batt_chg": 9000.0, "batt_e": 210.0,
+         "batt_r": 0.69, "fc_e_oc": 117.0,
          "fc_tafel": 2.8, "fc_i0": 0.29, "fc_r": 0.14, "fc_v_lhv": 146.6}
 TABLES = ("ap", "speed", "soc", "p_motor")
 
