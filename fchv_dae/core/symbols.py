@@ -124,7 +124,7 @@ class Constant(Parameter):
 class Discrete(Declaration):
     """A piecewise-constant variable changed only at events (a mode, a switch).
 
-    ``labels`` optionally names the integer values (``{1: "Start", ...}``).
+    ``labels`` optionally names the integer values (``{1: "Off", 2: "On"}``).
     """
 
     kind = "discrete"
