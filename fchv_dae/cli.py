@@ -114,23 +114,23 @@ def cmd_inspect(a):
 
 
 def cmd_study(a):
+    from pathlib import Path
+
     from . import study
 
     if a.action == "run":
         spec = study.Study.from_toml(a.file)
-        from pathlib import Path
-
         out = a.out or Path(a.file).with_suffix(".nc").name
         ds = study.run_study(spec, out, workers=a.workers, scheduler=a.scheduler,
                              restart=a.restart, retry_failed=a.retry_failed,
-                             progress=not a.no_progress)
+                             timeout=a.timeout, progress=not a.no_progress)
         print(study.summary_text(ds))
         print(f"wrote {out}")
     elif a.action == "show":
-        print(study.summary_text(study.load_archive(a.file)))
+        print(study.summary_text(study.load(a.file)))
     else:
-        out = a.out or a.file.rsplit(".", 1)[0] + ".png"
-        study.plot_study(study.load_archive(a.file), out)
+        out = a.out or str(Path(a.file).with_suffix(".png"))
+        study.plot_study(study.load(a.file), out, a.x, a.y)
         print(f"wrote {out}")
     return 0
 
@@ -160,27 +160,41 @@ def build_parser():
     i.add_argument("--format", choices=["text", "latex", "markdown"], default="text")
     i.add_argument("--plot", help="incidence-matrix PNG")
     i.set_defaults(func=cmd_inspect)
-    st = sub.add_parser("study", help="optimisation studies")
+    st = sub.add_parser("study", help="studies: response surfaces, sweeps, direct optimisation",
+                        description="run: run or resume a study file (.toml) into an archive "
+                        "(.nc); show: its summary; plot: its figure. Ctrl-C or SIGTERM stop "
+                        "a run with the finished runs kept (exit 130/143); the same command "
+                        "resumes.")
     st.add_argument("action", choices=["run", "show", "plot"])
-    st.add_argument("file", help="study TOML (run) or archive .nc (show, plot)")
+    st.add_argument("file", help="study .toml (run) or archive .nc (show, plot)")
     st.add_argument("-o", "--out", help="archive path (run; default: the study file's name "
-                    "with .nc, in the current directory) or figure path (plot; "
-                    "default: the archive's name with .png)")
+                    "with .nc, in the current folder, which must exist) or figure path (plot; "
+                    "default: the archive's path with .png)")
     st.add_argument("--workers", type=int, default=1, help="local worker processes (run)")
-    st.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    st.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (run)")
+    st.add_argument("--timeout", type=float, default=300.0,
+                    help="seconds without any finished run before the workers or scheduler "
+                    "count as lost and the run stops, resumable (run; default 300)")
     st.add_argument("--restart", action="store_true",
                     help="discard an existing archive at --out instead of resuming it (run)")
     st.add_argument("--retry-failed", action="store_true",
                     help="when resuming, run the failed runs again (run)")
-    st.add_argument("--no-progress", action="store_true", help="no progress bar (run)")
+    st.add_argument("--no-progress", action="store_true", help="no progress line (run)")
+    st.add_argument("--x", help="variable on the contour's x axis (plot; default: the first)")
+    st.add_argument("--y", help="variable on the contour's y axis (plot; default: the second)")
     st.set_defaults(func=cmd_study)
     return p
 
 
 def main(argv=None) -> int:
+    from .errors import StudyInterrupted
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except StudyInterrupted as exc:
+        print(str(exc), file=sys.stderr)
+        return exc.code
     except FchvError as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2

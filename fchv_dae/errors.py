@@ -86,3 +86,11 @@ class CycleError(FchvError, ValueError):
 
 class StudyError(FchvError, ValueError):
     """A study file or study object is invalid."""
+
+
+class StudyInterrupted(FchvError):
+    """A study stopped by Ctrl-C or SIGTERM; ``code`` is the exit code (130 or 143)."""
+
+    def __init__(self, message: str, code: int = 130):
+        super().__init__(message)
+        self.code = code

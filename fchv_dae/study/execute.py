@@ -1,0 +1,146 @@
+"""One executor path: every evaluation goes through a :class:`concurrent.futures.Executor`.
+
+``workers == 1``: an in-process executor (the futures run on submit); ``workers > 1``: a
+:class:`~concurrent.futures.ProcessPoolExecutor` whose workers die with their parent
+(Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when the parent process changes, so
+a ``kill -9`` of the parent leaves no worker holding memory or its stdout/stderr);
+Dask: ``Client(scheduler).get_executor()``. Evaluation errors are caught in the worker
+and become ``failed`` records; anything else a future raises (a dead worker, a lost
+scheduler) ends the study with a :class:`StudyError`, as does no evaluation finishing for
+``timeout`` seconds (default 300 s: a hundred times one NEDC simulation, ten times the
+longest cycle; with every Dask worker gone, tasks wait forever otherwise). Finished runs
+are in the archive and the same command resumes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from fchv_dae.errors import StudyError
+
+TIMEOUT = 300.0
+
+
+@functools.lru_cache(maxsize=8)
+def _model(vehicle: str, controller: str | None) -> Any:
+    from fchv_dae import vehicles
+
+    return vehicles.get(vehicle, controller=controller) if controller else vehicles.get(vehicle)
+
+
+def simulate_metrics(params: dict, cycle: str, vehicle: str, controller: str | None) -> dict:
+    """Default evaluator: simulate and return the numeric metrics (``simulate().attrs``)."""
+    import fchv_dae
+
+    ds = fchv_dae.simulate(_model(vehicle, controller), fchv_dae.cycles.get(cycle), params)
+    out = {}
+    for k, v in ds.attrs.items():
+        with contextlib.suppress(TypeError, ValueError):
+            out[k] = float(v)
+    return out
+
+
+def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
+                 controller: str | None) -> tuple[str, str, dict, float]:
+    """Run one evaluation in a worker: ``(status, message, metrics, elapsed_s)``."""
+    t0 = time.perf_counter()
+    try:
+        metrics = {str(k): float(v) for k, v in dict(evaluate(dict(params), cycle, vehicle,
+                                                               controller)).items()}
+        return "ok", "", metrics, time.perf_counter() - t0
+    except Exception as exc:
+        return "failed", f"{type(exc).__name__}: {exc}"[:500], {}, time.perf_counter() - t0
+
+
+class InlineExecutor(Executor):
+    """Runs each call on submit, in this process (``workers = 1``)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        fut: Future = Future()
+        fut.set_result(fn(*args, **kwargs))
+        return fut
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+@contextlib.contextmanager
+def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
+             ) -> Iterator[Executor]:
+    """The executor for ``workers`` local processes, a Dask scheduler or client."""
+    if client is not None or scheduler:
+        from distributed import Client
+
+        own = None if client is not None else Client(scheduler, timeout="30s")
+        try:
+            yield (client or own).get_executor(pure=False)
+        finally:
+            if own is not None:
+                with contextlib.suppress(Exception):
+                    own.close(timeout=5)
+        return
+    if workers <= 1:
+        yield InlineExecutor()
+        return
+    pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        yield pool
+    finally:
+        procs = list(getattr(pool, "_processes", {}).values())  # to stop runs in flight now
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.kill()
+                p.join(5)
+
+
+def run(ex: Executor, tasks: list[tuple[Any, tuple]], on_done: Callable[[Any, tuple], None],
+        timeout: float = TIMEOUT) -> None:
+    """Submit ``evaluate_one(*args)`` per task; call ``on_done(key, result)`` as each ends."""
+    futures = {ex.submit(evaluate_one, *args): key for key, args in tasks}
+    pending = set(futures)
+    try:
+        while pending:
+            done, pending = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
+            if not done:
+                raise StudyError(f"no evaluation finished in {timeout:g} s ({len(pending)} "
+                                 f"waiting): the workers or the scheduler are lost; the "
+                                 f"finished runs are in the archive, run again to resume")
+            for fut in done:
+                try:
+                    result = fut.result()
+                except Exception as exc:
+                    raise StudyError(f"an evaluation was lost ({type(exc).__name__}: {exc}); "
+                                     f"a worker died or the scheduler went away; the finished "
+                                     f"runs are in the archive, run again to resume") from None
+                on_done(futures[fut], result)
+    finally:
+        for fut in pending:
+            fut.cancel()
+
+
+def finite(x: float) -> bool:
+    return isinstance(x, float) and math.isfinite(x)

@@ -1,0 +1,184 @@
+"""The study-kind protocol and :func:`run_study`.
+
+A kind is one module ``fchv_dae/study/kind_<name>.py`` (``kind = "<name>"`` in
+``[study]``) with
+
+* ``Options``: a pydantic model of the kind's own TOML tables (``[design]``, ...);
+* ``planned(study) -> int``: the number of evaluations it expects (for progress and the
+  interrupt message);
+* ``run(study, ctx)``: the method, written as plain sequential code on a
+  :class:`Context`: ``ctx.evaluate(points, role, round)`` runs the points on every cycle
+  (in parallel, skipping those the archive already holds, so a rerun resumes), and
+  ``ctx.put(name, DataArray)`` / ``ctx.set_attr`` record its results for the report.
+
+The schema core, the store and the report know no kind. Kinds here: ``rsm`` (D-optimal
+design, quadratic response surfaces and SQP in sequential rounds, Xuan, Kim & Kim 2011),
+``sweep`` (full factorial or Latin hypercube, no fit) and ``direct`` (scipy's SLSQP or
+COBYLA on the simulator itself).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import math
+import pkgutil
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from fchv_dae.errors import StudyError, StudyInterrupted
+from fchv_dae.study import execute
+from fchv_dae.study.spec import Study
+from fchv_dae.study.store import Store, now
+
+
+def load(name: str) -> Any:
+    """The kind module ``kind_<name>``."""
+    known = [m.name[5:] for m in pkgutil.iter_modules([str(Path(__file__).parent)])
+             if m.name.startswith("kind_")]
+    if name not in known:
+        close = difflib.get_close_matches(name, known, n=1)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise StudyError(f"study.kind: unknown kind {name!r}; {hint}known: {', '.join(known)}")
+    return importlib.import_module(f"fchv_dae.study.kind_{name}")
+
+
+def point_id(point: np.ndarray | None) -> str:
+    """``"default"`` or the point's values to 12 digits (the key after ``@``)."""
+    return "default" if point is None else ",".join(f"{float(v):.12g}" for v in point)
+
+
+class Context:
+    """What a kind sees of a running study."""
+
+    def __init__(self, study: Study, store: Store, ex: Any, evaluate: Any, timeout: float,
+                 planned: int, progress: bool):
+        self.study, self.store, self.ex, self.fn = study, store, ex, evaluate
+        self.timeout, self.planned, self.progress = timeout, planned, progress
+
+    def _check(self, status: str, msg: str, metrics: dict) -> tuple[str, str]:
+        if status != "ok":
+            return status, msg
+        for m in self.study.responses:
+            if m not in metrics:
+                return "failed", f"metric {m!r} missing from the result"
+        for m, v in metrics.items():
+            if m in self.study.responses and not math.isfinite(v):
+                return "invalid", f"{m} = {v} (not finite)"
+            if m.startswith("soc_") and not 0.0 <= v <= 1.0:
+                return "invalid", f"{m} = {v:.6g}, outside [0, 1]"
+        limit = self.study.validity.trace_max_error_kmh
+        if metrics.get("trace_max_error_kmh", 0.0) > limit:
+            return "invalid", (f"trace_max_error_kmh = {metrics['trace_max_error_kmh']:.3g} "
+                               f"> validity limit {limit:g}")
+        return "ok", ""
+
+    def evaluate(self, points: list[np.ndarray | None], role: str, rnd: int = 0
+                 ) -> list[dict[str, dict]]:
+        """Records ``{cycle: record}`` of each point; runs only what the archive lacks."""
+        s, tasks, keys = self.study, [], []
+        for p in points:
+            keys.append({c: f"{c}@{point_id(p)}" for c in s.cycles})
+            x = {} if p is None else dict(zip(s.variable_names, map(float, p), strict=True))
+            for c, key in keys[-1].items():
+                if key not in self.store.records and key not in [t[0][0] for t in tasks]:
+                    tasks.append(((key, c, x), (self.fn, s.params(p), c, s.vehicle,
+                                                s.controller)))
+
+        def done(task: tuple, result: tuple) -> None:
+            key, cycle, x = task
+            status, msg = self._check(result[0], result[1], result[2])
+            self.store.add({"key": key, "status": status, "message": msg, "role": role,
+                            "round": rnd, "cycle": cycle, "elapsed_s": result[3], "x": x,
+                            "metrics": result[2]})
+            if self.progress:
+                print(f"\r{s.name}: {len(self.store.records)}/{self.total} runs", end="",
+                      file=sys.stderr, flush=True)
+
+        execute.run(self.ex, tasks, done, self.timeout)
+        return [{c: self.store.records[k] for c, k in ks.items()} for ks in keys]
+
+    @property
+    def total(self) -> int:
+        return max(self.planned, len(self.store.records))
+
+    def measure(self, recs: dict[str, dict]) -> tuple[float, float] | None:
+        """``(objective in minimise sense, worst violation)`` of a point, or ``None``."""
+        if any(r["status"] != "ok" for r in recs.values()):
+            return None
+        obj, margins = self.study.measure({c: r["metrics"] for c, r in recs.items()})
+        sign = -1.0 if self.study.sense == "maximize" else 1.0
+        return sign * obj, float(np.max(np.maximum(-margins, 0.0), initial=0.0))
+
+    def put(self, name: str, dims: tuple[str, ...], values: Any, units: str, long_name: str,
+            coords: dict | None = None) -> None:
+        coords = {k: v for k, v in (coords or {}).items() if k in dims}
+        self.store.put(name, xr.DataArray(np.asarray(values), dims=dims, coords=coords,
+                                          attrs={"units": units, "long_name": long_name}))
+
+    def set_attr(self, name: str, value: Any) -> None:
+        self.store.set_attr(name, value)
+
+    def checkpoint(self) -> None:
+        self.store.consolidate()
+
+
+class _Terminated(BaseException):
+    pass
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
+def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
+              scheduler: str | None = None, client: Any = None, evaluate: Any = None,
+              restart: bool = False, retry_failed: bool = False,
+              timeout: float = execute.TIMEOUT, progress: bool = False) -> xr.Dataset:
+    """Run or resume a study into the archive ``out``; return the archive's Dataset.
+
+    ``evaluate(params, cycle, vehicle, controller) -> {metric: value}`` replaces the
+    simulator (default :func:`~fchv_dae.study.execute.simulate_metrics`; picklable for
+    ``workers > 1`` and Dask). Ctrl-C or SIGTERM raise :class:`StudyInterrupted` (exit
+    code 130 / 143) after the finished runs are consolidated into the archive.
+    """
+    if not isinstance(study, Study):
+        study = Study.from_toml(study)
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
+        raise StudyError(f"--workers: must be an integer from 1 to 256, got {workers!r}")
+    table = study.check()
+    var_attrs = {v.path: {"units": table[v.path]["unit"], "long_name":
+                          table[v.path]["description"], "valid_min": v.min, "valid_max": v.max,
+                          "integer": int(v.integer)} for v in study.variables}
+    kind = load(study.kind)
+    planned = kind.planned(study)
+    old = signal.getsignal(signal.SIGTERM)
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    store = None
+    try:
+        with Store(out, study.to_toml(), var_attrs, restart, retry_failed) as store:
+            with execute.executor(workers, scheduler, client) as ex:
+                ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout,
+                              planned, progress and sys.stderr.isatty())
+                kind.run(study, ctx)
+            if store.dirty:
+                store.set_attr("finished", now())
+            return store.dataset()
+    except (KeyboardInterrupt, _Terminated) as exc:
+        n = 0 if store is None else len(store.records)
+        code = 143 if isinstance(exc, _Terminated) else 130
+        raise StudyInterrupted(f"interrupted after {n} of {max(planned, n)} runs; run the "
+                               f"same command to resume", code) from None
+    finally:
+        if progress:
+            print(file=sys.stderr)
+        if main:
+            signal.signal(signal.SIGTERM, old)

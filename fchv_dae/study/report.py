@@ -1,0 +1,160 @@
+"""``fchv study show`` and ``fchv study plot``: text and figures from the archive alone.
+
+The report knows no kind: it reads the evaluations, the study file in ``study_toml`` and
+optional results a kind may leave (``optimum`` attribute; ``predicted``/``confirmed``
+over ``rounds``; a polynomial surface ``surface_powers``, ``objective_coef``,
+``constraint_coef``, ``region_min/max`` and ``optimum_coded`` in coded units).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from fchv_dae.errors import StudyError
+from fchv_dae.study import doe
+from fchv_dae.study.spec import Study
+
+
+def _points(ds: xr.Dataset, study: Study) -> dict[str, dict]:
+    """``{point id: {cycle: (status, metrics)}}`` from the evaluation table."""
+    ms = [v for v in ds.data_vars if ds[v].attrs.get("metric") == 1]
+    out: dict[str, dict] = {}
+    for i, key in enumerate(ds["key"].values):
+        cycle, pid = str(key).split("@", 1)
+        out.setdefault(pid, {})[cycle] = (str(ds["status"].values[i]),
+                                          {m: float(ds[m].values[i]) for m in ms})
+    return out
+
+
+def _measure(study: Study, recs: dict | None):
+    if not recs or set(recs) != set(study.cycles) or any(s != "ok" for s, _ in recs.values()):
+        return None
+    return study.measure({c: m for c, (_, m) in recs.items()})
+
+
+def _label(ds: xr.Dataset, name: str) -> str:
+    return f"{name} [{ds[name].attrs.get('units', '?')}]" if name in ds else name
+
+
+def summary_text(ds: xr.Dataset) -> str:
+    """The study in a few lines: runs by status, baseline, optimum, rounds."""
+    study = Study.from_text(ds.attrs["study_toml"], "archive study_toml")
+    unit = ds[study.objective.metrics[0]].attrs["units"] if study.objective.metrics[0] in ds \
+        else "?"
+    st = [str(s) for s in ds["status"].values]
+    lines = [f"study {study.name} (kind {study.kind}): vehicle {study.vehicle}"
+             + (f", controller {study.controller}" if study.controller else "")
+             + ", cycles " + ", ".join(f"{c} ({w:.3g})" for c, w in study.weights.items()),
+             f"runs: {len(st)} - ok {st.count('ok')}, failed {st.count('failed')}, invalid "
+             f"{st.count('invalid')} (physically invalid: kept out of fits)"]
+    for i in [i for i, s in enumerate(st) if s != "ok"][:5]:
+        lines.append(f"  {st[i]} {ds['key'].values[i]}: {ds['message'].values[i]}")
+    pts = _points(ds, study)
+    base = _measure(study, pts.get("default"))
+    if base is not None:
+        lines.append(f"baseline (defaults): {study.sense} {study.objective_text} = "
+                     f"{base[0]:.6g} {unit}")
+    opt = ds.attrs.get("optimum")
+    if opt is not None:
+        values = [float(v) for v in opt.split(",")]
+        lines.append("optimum: " + ", ".join(
+            f"{v.path} = {x:.4g} {ds[v.path].attrs.get('units', '')}".rstrip()
+            for v, x in zip(study.variables, values, strict=True)))
+        got = _measure(study, pts.get(opt))
+        if got is not None:
+            rel = f" ({100 * (got[0] / base[0] - 1):+.2f} % vs baseline)" if base else ""
+            lines.append(f"  simulated {study.objective_text} = {got[0]:.6g} {unit}{rel}")
+            for (name, _), row in zip(study.constraints, got[1], strict=True):
+                lines.append(f"  constraint {name}: margin " + ", ".join(
+                    f"{c} {m:+.4g}" for c, m in zip(study.cycles, row, strict=True))
+                    + (" (holds)" if row.min() >= -1e-9 else " (VIOLATED)"))
+    if "confirmed" in ds:
+        lines.append("round  predicted  simulated" + ("  R^2 / pred. R^2 (objective)"
+                                                       if "fit_r2" in ds else ""))
+        for r in range(ds.sizes["rounds"]):
+            pred = float(ds["predicted"][r]) if "predicted" in ds else np.nan
+            fit = ""
+            if "fit_r2" in ds:
+                fit = f"  {float(ds['fit_r2'][r, 0]):.3f} / {float(ds['fit_r2_pred'][r, 0]):.3f}"
+            lines.append(f"{r:>5}  {pred:>9.5g}  {float(ds['confirmed'][r]):>9.5g}{fit}")
+    return "\n".join(lines)
+
+
+def plot_study(ds: xr.Dataset, path: str | Path, x: str | None = None,
+               y: str | None = None) -> Path:
+    """Figure: the fitted objective over ``x`` and ``y`` (default: the first two
+    variables) with the constraint boundary, the round history, and each non-constant
+    response over each variable. Units on every axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fchv_dae.files import atomic_write
+
+    study = Study.from_text(ds.attrs["study_toml"], "archive study_toml")
+    names = study.variable_names
+    for v in (x, y):
+        if v is not None and v not in names:
+            raise StudyError(f"--x/--y: {v!r} is not a variable of the study; use one of "
+                             f"{', '.join(names)}")
+    ok = ds["status"].values == "ok"
+    resp = [m for m in study.responses if m in ds and np.ptp(ds[m].values[ok]) > 1e-12 *
+            max(1.0, float(np.abs(ds[m].values[ok]).max()))] if ok.any() else []
+    top = ["surface"] * ("objective_coef" in ds and len(names) > 1) + ["history"] * (
+        "confirmed" in ds)
+    ncol = max(len(names), len(top), 1)
+    fig, axes = plt.subplots(1 + len(resp), ncol, figsize=(4 * ncol, 3.2 * (1 + len(resp))),
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.set_visible(False)
+    if "surface" in top:
+        _surface(ds, study, axes[0][0], x or names[0], y or names[1])
+    if "history" in top:
+        ax = axes[0][top.index("history")]
+        ax.set_visible(True)
+        r = np.arange(ds.sizes["rounds"])
+        for name in ("predicted", "confirmed"):
+            if name in ds:
+                ax.plot(r, ds[name].values, "o-", label=name)
+        ax.set(xlabel="round [1]", ylabel=f"{study.objective_text} "
+               f"[{ds['confirmed'].attrs['units']}]", title="round history")
+        ax.legend()
+    for i, m in enumerate(resp):
+        for j, v in enumerate(names):
+            ax = axes[1 + i][j]
+            ax.set_visible(True)
+            ax.scatter(ds[v].values[ok], ds[m].values[ok], s=10)
+            ax.set(xlabel=_label(ds, v), ylabel=_label(ds, m))
+    fig.tight_layout()
+    path = Path(path)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    plt.close(fig)
+    return path
+
+
+def _surface(ds: xr.Dataset, study: Study, ax, x: str, y: str) -> None:
+    names = study.variable_names
+    r = int(ds.attrs.get("selected_round", ds.sizes["rounds"] - 1))
+    model = doe.PolynomialModel("", names, ds["surface_powers"].values)
+    i, j = names.index(x), names.index(y)
+    lo, hi = ds["region_min"].values[r], ds["region_max"].values[r]
+    gx, gy = np.meshgrid(np.linspace(lo[i], hi[i], 60), np.linspace(lo[j], hi[j], 60))
+    pts = np.repeat(ds["optimum_coded"].values[r][None, :], gx.size, axis=0)
+    pts[:, i], pts[:, j] = gx.ravel(), gy.ravel()
+    F = model.matrix(pts)
+    flo, fhi = study.bounds
+    nx, ny = (doe.to_natural(g, flo[n], fhi[n]) for g, n in ((gx, i), (gy, j)))
+    ax.set_visible(True)
+    cs = ax.contourf(nx, ny, (F @ ds["objective_coef"].values[r]).reshape(gx.shape), 20)
+    ax.figure.colorbar(cs, ax=ax, label=f"{study.objective_text} "
+                       f"[{ds['objective_coef'].attrs['units']}]")
+    for row in ds["constraint_coef"].values[r]:
+        ax.contour(nx, ny, (F @ row).reshape(gx.shape), levels=[0.0], colors="red")
+    opt = doe.to_natural(ds["optimum_coded"].values[r], flo, fhi)
+    ax.plot(opt[i], opt[j], "w*", ms=14, mec="k", label="optimum")
+    ax.set(xlabel=_label(ds, x), ylabel=_label(ds, y),
+           title=f"fitted objective, round {r} (red: constraint boundary)")

@@ -1,0 +1,216 @@
+"""The study archive: one tidy netCDF Dataset over an ``eval`` dimension is the state.
+
+One row per evaluation (a parameter point on one cycle; design, baseline, confirmation
+and optimiser runs alike): ``key`` (``"<cycle>@<point>"``, unique), ``status``
+(``ok``, ``failed``: the simulation raised; ``invalid``: physically invalid result, kept
+out of fits), ``message``, ``role``, ``round``, ``cycle``, ``elapsed_s``, one variable per
+design variable (``hcu.p_threshold``, with its ``units`` and box as
+``valid_min``/``valid_max``) and one per metric (``h2_consumed_g`` in g, ...). A kind
+adds its results over its own dimensions (``round``, ``term``, ...). Every numeric
+variable has CF ``units``; the study file is in the ``study_toml`` attribute.
+
+Writes: each finished evaluation is one small file in ``<archive>.parts/`` (O(1) per
+evaluation, atomic rename); :meth:`Store.consolidate` merges them into the archive
+(written to a temporary file, fsynced, renamed) at checkpoints and at the end, then
+deletes them, so a kill at any moment loses at most the runs in flight and duplicates
+none. Every variable carries an HDF5 ``fletcher32`` checksum: a damaged archive is a
+read error, never silently reused. A ``filelock`` advisory lock on ``<archive>.lock``
+keeps a second writer out; stale temporaries of killed writers are removed on opening.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import shutil
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from filelock import FileLock, Timeout
+
+from fchv_dae.errors import StudyError
+from fchv_dae.files import atomic_write
+
+MARK = "fchv_study_archive"
+_SUFFIX_UNITS = (("_g_per_100km", "g/(100 km)"), ("_kmh", "km/h"), ("_km", "km"),
+                 ("_g", "g"), ("_w", "W"), ("_J", "J"), ("_s", "s"))
+
+
+def metric_units(name: str) -> str:
+    """Units of a metric from its name's suffix (``"1"``: dimensionless).
+
+    >>> metric_units("h2_g_per_100km"), metric_units("soc_final"), metric_units("time_in_x_s")
+    ('g/(100 km)', '1', 's')
+    """
+    return next((u for s, u in _SUFFIX_UNITS if name.endswith(s)), "1")
+
+
+def now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def _read(path: Path) -> xr.Dataset:
+    try:
+        with xr.open_dataset(path, engine="netcdf4", cache=False) as ds:
+            return ds.load()
+    except (OSError, RuntimeError, ValueError, KeyError) as exc:
+        raise StudyError(f"{path}: cannot be read ({type(exc).__name__}: {exc}); it is damaged "
+                         f"(checksum or format error): restore it, or delete it (study run "
+                         f"--restart) to start over") from None
+
+
+def load(path: str | Path) -> xr.Dataset:
+    """Read and check a study archive (for ``study show`` / ``study plot``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise StudyError(f"{path}: no such archive; run `fchv study run` first")
+    ds = _read(path)
+    if ds.attrs.get(MARK) != 1 or "status" not in ds or "key" not in ds:
+        raise StudyError(f"{path}: not a study archive (no {MARK} attribute or status "
+                         f"variable); give a file written by `fchv study run`")
+    return ds
+
+
+def to_dataset(records: list[dict], var_attrs: dict[str, dict], results: dict | None = None,
+               attrs: dict | None = None) -> xr.Dataset:
+    """The tidy Dataset of evaluation records (and a kind's results)."""
+    col = {k: [r[k] for r in records] for k in ("key", "status", "message", "role", "cycle")}
+    data: dict[str, Any] = {k: ("eval", np.array(v, dtype=object), {"long_name": k})
+                            for k, v in col.items()}
+    data["round"] = ("eval", np.array([r["round"] for r in records], dtype=np.int32),
+                     {"units": "1", "long_name": "round that first asked for the evaluation"})
+    data["elapsed_s"] = ("eval", np.array([r["elapsed_s"] for r in records], dtype=float),
+                         {"units": "s", "long_name": "wall time of the evaluation"})
+    for p, a in var_attrs.items():
+        data[p] = ("eval", np.array([r["x"].get(p, math.nan) for r in records], dtype=float),
+                   {**a, "design_variable": 1})
+    metrics = sorted({m for r in records for m in r["metrics"]})
+    for m in metrics:
+        data[m] = ("eval", np.array([r["metrics"].get(m, math.nan) for r in records], float),
+                   {"units": metric_units(m), "long_name": m, "metric": 1})
+    ds = xr.Dataset(data, attrs={MARK: 1, "Conventions": "CF-1.10", **(attrs or {})})
+    for name, da in (results or {}).items():
+        ds[name] = da
+    return ds
+
+
+def records_of(ds: xr.Dataset) -> list[dict]:
+    xs = [v for v in ds.data_vars if ds[v].attrs.get("design_variable") == 1]
+    ms = [v for v in ds.data_vars if ds[v].attrs.get("metric") == 1]
+    out = []
+    for i in range(ds.sizes.get("eval", 0)):
+        out.append({k: str(ds[k].values[i]) for k in ("key", "status", "message", "role",
+                                                        "cycle")}
+                   | {"round": int(ds["round"].values[i]),
+                      "elapsed_s": float(ds["elapsed_s"].values[i]),
+                      "x": {p: float(ds[p].values[i]) for p in xs
+                            if math.isfinite(ds[p].values[i])},
+                      "metrics": {m: float(ds[m].values[i]) for m in ms
+                                  if not np.isnan(ds[m].values[i]) or ds.status.values[i]
+                                  == "invalid"}})
+    return out
+
+
+def _write(ds: xr.Dataset, path: Path, fsync: bool) -> None:
+    enc = {v: {"fletcher32": True} for v in ds.data_vars}
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc),
+                 fsync=fsync)
+
+
+class Store:
+    """The archive of one study run (a context manager holding the lock)."""
+
+    def __init__(self, path: str | Path, study_toml: str, var_attrs: dict[str, dict],
+                 restart: bool = False, retry_failed: bool = False):
+        self.path = Path(path)
+        if not self.path.parent.is_dir():
+            raise StudyError(f"--out {str(self.path)!r}: folder {str(self.path.parent)!r} "
+                             f"does not exist; create it first")
+        if self.path.suffix != ".nc":
+            raise StudyError(f"--out {str(self.path)!r}: the archive must end in .nc")
+        self.parts = Path(f"{self.path}.parts")
+        self.study_toml, self.var_attrs = study_toml, var_attrs
+        self.lock = FileLock(f"{self.path}.lock")
+        try:
+            self.lock.acquire(timeout=0)
+        except Timeout:
+            raise StudyError(f"{self.path}: another `fchv study run` is writing it (lock "
+                             f"{self.lock.lock_file} held); wait for it to end or choose "
+                             f"another --out") from None
+        try:
+            self._open(restart, retry_failed)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _open(self, restart: bool, retry_failed: bool) -> None:
+        stem, ext = self.path.stem, self.path.suffix
+        for stale in [*self.path.parent.glob(f".{stem}.*.tmp{ext}"), *self.parts.glob(".*.tmp*")]:
+            stale.unlink(missing_ok=True)
+        self.records: dict[str, dict] = {}
+        self.results: dict[str, xr.DataArray] = {}
+        self.attrs = {"study_toml": self.study_toml, "created": now()}
+        self.dirty = False
+        if restart:
+            self.path.unlink(missing_ok=True)
+            shutil.rmtree(self.parts, ignore_errors=True)
+        if self.path.exists():
+            old = load(self.path)
+            if old.attrs.get("study_toml") != self.study_toml:
+                raise StudyError(f"{self.path}: holds a different study definition; run with "
+                                 f"--restart to discard it, or choose another --out")
+            self.records = {r["key"]: r for r in records_of(old)}
+            self.results = {k: old[k] for k in old.data_vars if "eval" not in old[k].dims}
+            self.attrs = {k: v for k, v in old.attrs.items() if k not in (MARK, "Conventions")}
+        for part in sorted(self.parts.glob("*.nc")):
+            for r in records_of(_read(part)):
+                if r["key"] not in self.records:
+                    self.records[r["key"]] = r
+                    self.dirty = True
+        if retry_failed:
+            self.records = {k: r for k, r in self.records.items() if r["status"] != "failed"}
+            self.dirty = True
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        try:
+            self.consolidate()
+        finally:
+            self.lock.release()
+
+    def add(self, rec: dict) -> None:
+        """Record one finished evaluation (one small file; O(1))."""
+        self.parts.mkdir(exist_ok=True)
+        name = hashlib.sha1(rec["key"].encode()).hexdigest()[:20]
+        _write(to_dataset([rec], self.var_attrs), self.parts / f"{name}.nc", fsync=False)
+        self.records[rec["key"]] = rec
+        self.dirty = True
+
+    def put(self, name: str, da: xr.DataArray) -> None:
+        """Store a kind's result (rewritten at the next checkpoint only if changed)."""
+        if name not in self.results or not self.results[name].identical(da):
+            self.results[name] = da
+            self.dirty = True
+
+    def set_attr(self, name: str, value: Any) -> None:
+        if self.attrs.get(name) != value:
+            self.attrs[name] = value
+            self.dirty = True
+
+    def dataset(self) -> xr.Dataset:
+        return to_dataset(list(self.records.values()), self.var_attrs, self.results,
+                          self.attrs)
+
+    def consolidate(self) -> None:
+        """Merge the finished evaluations into the archive, atomically; drop the parts."""
+        if not self.dirty:
+            return
+        self.attrs["updated"] = now()
+        _write(self.dataset(), self.path, fsync=True)
+        shutil.rmtree(self.parts, ignore_errors=True)
+        self.dirty = False
