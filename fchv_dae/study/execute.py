@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import math
 import os
 import signal
 import threading
@@ -78,6 +77,7 @@ def _watch_parent(parent: int) -> None:
 
 def _worker_init(parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     with contextlib.suppress(Exception):
         import ctypes
 
@@ -117,30 +117,80 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
                 p.join(5)
 
 
+class Interrupted(BaseException):
+    """Ctrl-C or SIGTERM arrived (``signum``); raised between evaluations."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+_STOP: list[int] = []
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    if _STOP and signum == signal.SIGINT:
+        raise KeyboardInterrupt  # a second Ctrl-C: stop at once
+    _STOP.append(signum)
+
+
+@contextlib.contextmanager
+def interrupts() -> Iterator[None]:
+    """Turn SIGINT/SIGTERM into a flag that :func:`run` checks (a handler that raised
+    could land in a finalizer, where Python ignores the exception)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _STOP.clear()
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _check() -> None:
+    if _STOP:
+        raise Interrupted(_STOP[0])
+
+
 def run(ex: Executor, tasks: list[tuple[Any, tuple]], on_done: Callable[[Any, tuple], None],
         timeout: float = TIMEOUT) -> None:
     """Submit ``evaluate_one(*args)`` per task; call ``on_done(key, result)`` as each ends."""
-    futures = {ex.submit(evaluate_one, *args): key for key, args in tasks}
-    pending = set(futures)
+    futures: dict[Future, Any] = {}
+    pending: set[Future] = set()
+    last = time.monotonic()
+
+    def finish(done: set[Future]) -> None:
+        for fut in done:
+            try:
+                result = fut.result()
+            except Exception as exc:
+                raise StudyError(f"an evaluation was lost ({type(exc).__name__}: {exc}); "
+                                 f"a worker died or the scheduler went away; the finished "
+                                 f"runs are in the archive, run again to resume") from None
+            on_done(futures[fut], result)
+
     try:
+        for key, args in tasks:
+            _check()
+            fut = ex.submit(evaluate_one, *args)
+            futures[fut] = key
+            if fut.done():  # the in-process executor: record each run as it ends
+                finish({fut})
+            else:
+                pending.add(fut)
         while pending:
-            done, pending = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
-            if not done:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            finish(done)
+            _check()
+            if done:
+                last = time.monotonic()
+            elif time.monotonic() - last > timeout:
                 raise StudyError(f"no evaluation finished in {timeout:g} s ({len(pending)} "
                                  f"waiting): the workers or the scheduler are lost; the "
                                  f"finished runs are in the archive, run again to resume")
-            for fut in done:
-                try:
-                    result = fut.result()
-                except Exception as exc:
-                    raise StudyError(f"an evaluation was lost ({type(exc).__name__}: {exc}); "
-                                     f"a worker died or the scheduler went away; the finished "
-                                     f"runs are in the archive, run again to resume") from None
-                on_done(futures[fut], result)
     finally:
         for fut in pending:
             fut.cancel()
-
-
-def finite(x: float) -> bool:
-    return isinstance(x, float) and math.isfinite(x)

@@ -78,8 +78,7 @@ def run(study: Study, ctx: Context) -> None:
             np.eye(k)[i] * (o.step if z[i] + o.step <= 1.0 else -o.step) for i in range(k)]
         pts = [z] + [z + s for s in steps]
         vals = []
-        for p, recs in zip(pts, ctx.evaluate([doe.to_natural(p, flo, fhi) for p in pts],
-                                             "direct", it[0]), strict=True):
+        for recs in ctx.evaluate([doe.to_natural(p, flo, fhi) for p in pts], "direct", it[0]):
             bad = [r for r in recs.values() if r["status"] != "ok"]
             if bad:
                 raise StudyError(f"direct: the run {bad[0]['key']} is {bad[0]['status']} "

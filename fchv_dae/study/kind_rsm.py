@@ -178,7 +178,7 @@ def run(study: Study, ctx: Context) -> None:
         # ---- the objective and constraint surfaces (linear in the term vector)
         one = np.eye(model.n_terms)[0]
 
-        def surface(e, c, fits=fits):
+        def surface(e, c, fits=fits, one=one):
             return e.const * one + sum(a * fits[mm, c].coef for mm, a in e.coefs)
 
         obj = sum(w * surface(study.objective, c) for c, w in study.weights.items())
@@ -198,10 +198,10 @@ def run(study: Study, ctx: Context) -> None:
         c_obj, c_con = sign * obj / abs(s_obj), con / s_con[:, None]
         bounds = np.column_stack([doe.to_coded(lo, flo, fhi), doe.to_coded(hi, flo, fhi)])
         res = sqp_minimize(
-            lambda x: float(model.matrix(x)[0] @ c_obj),
+            lambda x, c_obj=c_obj: float(model.matrix(x)[0] @ c_obj),
             coded[order] if order else bounds.mean(axis=1)[None, :], [tuple(b) for b in bounds],
             [lambda x, row=row: float(model.matrix(x)[0] @ row) for row in c_con],
-            grad=lambda x: model.jacobian(x).T @ c_obj,
+            grad=lambda x, c_obj=c_obj: model.jacobian(x).T @ c_obj,
             constraint_grads=[lambda x, row=row: model.jacobian(x).T @ row for row in c_con],
             discrete=[doe.to_coded(np.arange(round(a), round(b) + 1.0), v.min, v.max)
                       if v.integer else None for v, a, b in zip(study.variables, lo, hi,

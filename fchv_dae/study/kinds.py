@@ -25,7 +25,6 @@ import math
 import pkgutil
 import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -129,14 +128,6 @@ class Context:
         self.store.consolidate()
 
 
-class _Terminated(BaseException):
-    pass
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated()
-
-
 def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
               scheduler: str | None = None, client: Any = None, evaluate: Any = None,
               restart: bool = False, retry_failed: bool = False,
@@ -158,13 +149,10 @@ def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
                           "integer": int(v.integer)} for v in study.variables}
     kind = load(study.kind)
     planned = kind.planned(study)
-    old = signal.getsignal(signal.SIGTERM)
-    main = threading.current_thread() is threading.main_thread()
-    if main:
-        signal.signal(signal.SIGTERM, _on_sigterm)
     store = None
     try:
-        with Store(out, study.to_toml(), var_attrs, restart, retry_failed) as store:
+        with execute.interrupts(), Store(out, study.to_toml(), var_attrs, restart,
+                                         retry_failed) as store:
             with execute.executor(workers, scheduler, client) as ex:
                 ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout,
                               planned, progress and sys.stderr.isatty())
@@ -172,13 +160,11 @@ def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
             if store.dirty:
                 store.set_attr("finished", now())
             return store.dataset()
-    except (KeyboardInterrupt, _Terminated) as exc:
+    except (KeyboardInterrupt, execute.Interrupted) as exc:
         n = 0 if store is None else len(store.records)
-        code = 143 if isinstance(exc, _Terminated) else 130
+        code = 128 + getattr(exc, "signum", signal.SIGINT)
         raise StudyInterrupted(f"interrupted after {n} of {max(planned, n)} runs; run the "
                                f"same command to resume", code) from None
     finally:
-        if progress:
+        if progress and sys.stderr.isatty():
             print(file=sys.stderr)
-        if main:
-            signal.signal(signal.SIGTERM, old)

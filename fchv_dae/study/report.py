@@ -83,6 +83,13 @@ def summary_text(ds: xr.Dataset) -> str:
     return "\n".join(lines)
 
 
+def varying_responses(ds: xr.Dataset, study: Study) -> list[str]:
+    """The objective's and constraints' metrics that vary over the ``ok`` runs."""
+    ok = ds["status"].values == "ok"
+    return [m for m in study.responses if m in ds and ok.any() and np.ptp(ds[m].values[ok])
+            > 1e-12 * max(1.0, float(np.abs(ds[m].values[ok]).max()))]
+
+
 def plot_study(ds: xr.Dataset, path: str | Path, x: str | None = None,
                y: str | None = None) -> Path:
     """Figure: the fitted objective over ``x`` and ``y`` (default: the first two
@@ -102,8 +109,7 @@ def plot_study(ds: xr.Dataset, path: str | Path, x: str | None = None,
             raise StudyError(f"--x/--y: {v!r} is not a variable of the study; use one of "
                              f"{', '.join(names)}")
     ok = ds["status"].values == "ok"
-    resp = [m for m in study.responses if m in ds and np.ptp(ds[m].values[ok]) > 1e-12 *
-            max(1.0, float(np.abs(ds[m].values[ok]).max()))] if ok.any() else []
+    resp = varying_responses(ds, study)
     top = ["surface"] * ("objective_coef" in ds and len(names) > 1) + ["history"] * (
         "confirmed" in ds)
     ncol = max(len(names), len(top), 1)

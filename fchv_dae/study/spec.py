@@ -36,7 +36,6 @@ the field path (``design.points: ...``), with "did you mean" for misspelt names.
 from __future__ import annotations
 
 import difflib
-import math
 import re
 import tomllib
 from pathlib import Path
@@ -321,10 +320,3 @@ class Study:
                     raise StudyError(f'{where}."{p}": not a parameter of {self.vehicle}; '
                                      f"{hint}see `fchv params`")
         return table
-
-
-def finite_or_nan(x: Any) -> float:
-    try:
-        return float(x) if math.isfinite(float(x)) else math.nan
-    except (TypeError, ValueError):
-        return math.nan

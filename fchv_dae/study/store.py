@@ -193,7 +193,8 @@ class Store:
 
     def put(self, name: str, da: xr.DataArray) -> None:
         """Store a kind's result (rewritten at the next checkpoint only if changed)."""
-        if name not in self.results or not self.results[name].identical(da):
+        old = self.results.get(name)
+        if old is None or not (old.equals(da) and old.attrs == da.attrs):
             self.results[name] = da
             self.dirty = True
 
