@@ -1,0 +1,43 @@
+"""Lost Dask workers or scheduler end in a clear error after the timeout, archive intact."""
+
+from __future__ import annotations
+
+import threading
+
+import fakes
+import pytest
+from conftest import tiny
+
+from fchv_dae.errors import StudyError
+from fchv_dae.study import Study, load, run_study
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_no_dask_worker_is_a_timeout_error_not_a_silent_wait(tmp_path):
+    # the old runner waited forever here
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as lc, \
+            distributed.Client(lc) as client:
+        with pytest.raises(StudyError, match=r"no evaluation finished in 1\.5 s"):
+            run_study(Study.from_toml(tiny(tmp_path)), tmp_path / "a.nc", client=client,
+                      evaluate=fakes.bowl, timeout=1.5)
+
+
+def test_lost_scheduler_is_a_clear_error_and_the_archive_resumes(tmp_path, monkeypatch):
+    # the old runner ended in a FutureCancelledError traceback
+    monkeypatch.setenv("FCHV_FAKE_DELAY", "0.2")
+    study = Study.from_toml(tiny(tmp_path))
+    lc = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None)
+    client = distributed.Client(lc)
+    threading.Timer(2.0, lc.close).start()
+    try:
+        with pytest.raises(StudyError, match="lost|no evaluation finished"):
+            run_study(study, tmp_path / "a.nc", client=client, evaluate=fakes.bowl,
+                      timeout=5.0)
+    finally:
+        client.close()
+    n = load(tmp_path / "a.nc").sizes["eval"]
+    monkeypatch.delenv("FCHV_FAKE_DELAY")
+    ds = run_study(study, tmp_path / "a.nc", evaluate=fakes.bowl)
+    assert n >= 1 and len(set(ds["key"].values)) == ds.sizes["eval"] == 21
