@@ -123,7 +123,7 @@ def cmd_study(a):
         out = a.out or Path(a.file).with_suffix(".nc").name
         ds = study.run_study(spec, out, workers=a.workers, scheduler=a.scheduler,
                              restart=a.restart, retry_failed=a.retry_failed,
-                             timeout=a.timeout, progress=not a.no_progress)
+                             timeout=a.timeout)
         print(study.summary_text(ds))
         print(f"wrote {out}")
     elif a.action == "show":
@@ -179,7 +179,6 @@ def build_parser():
                     help="discard an existing archive at --out instead of resuming it (run)")
     st.add_argument("--retry-failed", action="store_true",
                     help="when resuming, run the failed runs again (run)")
-    st.add_argument("--no-progress", action="store_true", help="no progress line (run)")
     st.add_argument("--x", help="variable on the contour's x axis (plot; default: the first)")
     st.add_argument("--y", help="variable on the contour's y axis (plot; default: the second)")
     st.set_defaults(func=cmd_study)

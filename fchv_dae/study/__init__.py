@@ -1,13 +1,6 @@
-"""Studies: declared in TOML, run by a kind, archived as one tidy netCDF Dataset.
-
-Kinds: ``rsm`` (the paper's D-optimal design + quadratic response surfaces + SQP, in
-sequential rounds; Xuan, Kim & Kim 2011), ``sweep`` and ``direct``; see
-:mod:`fchv_dae.study.kinds`. The archive layout is described in
-:mod:`fchv_dae.study.store`.
-
->>> from fchv_dae.study import Study, run_study, load, summary_text   # doctest: +SKIP
->>> ds = run_study(Study.from_toml("studies/paper_nedc.toml"), "paper.nc")  # doctest: +SKIP
->>> print(summary_text(load("paper.nc")))                              # doctest: +SKIP
+"""Studies: declared in TOML (:mod:`.spec`), run by a kind (:mod:`.kinds`: ``rsm``, the
+paper's method; ``sweep``; ``direct``), archived as one tidy netCDF Dataset (:mod:`.store`),
+reported by :mod:`.report`. ``fchv study run|show|plot`` is the command line.
 """
 
 from fchv_dae.study.kinds import run_study

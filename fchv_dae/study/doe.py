@@ -12,10 +12,9 @@ for a candidate that raises ``det(X'X)`` most is made until none raises it by mo
 relative 1e-9, with the determinant ratio of every swap at once,
 ``(1 + d(x_j))(1 - d(x_i)) + d(x_i, x_j)^2``, ``d(a, b) = f(a)' M^-1 f(b)``; the best of
 several random starts is kept. pyDOE3's ``doe_optimal`` was not used: it never lets a
-candidate enter twice, so a D-optimal design that replicates a point (8 runs of a
-first-order model in 2 factors: ``det X'X`` 512) comes out worse (288 on a 3x3 grid),
-it has no seed, and it rebuilds the model matrix per trial swap (seconds instead of
-milliseconds for the paper's 30-run, 4-factor design). Its maximin Latin hypercube is used.
+candidate enter twice (8 runs of a first-order model in 2 factors: ``det X'X`` 288 on a
+3x3 grid instead of 512), has no seed and rebuilds the model matrix per trial swap
+(seconds instead of milliseconds for the paper's design). Its maximin LHS is used.
 """
 
 from __future__ import annotations
@@ -85,22 +84,17 @@ class PolynomialModel:
 
 
 def to_coded(x: Any, lo: Any, hi: Any) -> np.ndarray:
-    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-    return (np.asarray(x, dtype=float) - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    return (np.asarray(x, float) - 0.5 * np.add(lo, hi, dtype=float)) / (0.5 * np.subtract(
+        hi, lo, dtype=float))
 
 
 def to_natural(x: Any, lo: Any, hi: Any) -> np.ndarray:
-    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-    return 0.5 * (lo + hi) + np.asarray(x, dtype=float) * 0.5 * (hi - lo)
+    return 0.5 * np.add(lo, hi, dtype=float) + np.asarray(x, float) * 0.5 * np.subtract(
+        hi, lo, dtype=float)
 
 
 def levels(var: Any, n: int) -> np.ndarray:
-    """``n`` (or ``var.levels``) equally spaced values, rounded for integer variables.
-
-    >>> from types import SimpleNamespace as V
-    >>> levels(V(min=0, max=2, integer=True, levels=None), 5).tolist()
-    [0.0, 1.0, 2.0]
-    """
+    """``n`` (or ``var.levels``) equally spaced values, rounded (and unique) for integers."""
     values = np.linspace(float(var.min), float(var.max), int(var.levels or n))
     return np.unique(np.round(values)) if var.integer else values
 
@@ -167,14 +161,7 @@ def generate(variables: Sequence[Any], method: str, model: str, points: int | No
     """Design points in natural units (``n x k``; integer variables rounded).
 
     ``method``: ``d-optimal`` (on the level grid, for ``model``), ``full-factorial`` (the
-    level grid) or ``latin-hypercube`` (maximin, pyDOE3).
-
-    >>> from types import SimpleNamespace as V
-    >>> vs = [V(min=0.0, max=1.0, integer=False, levels=None),
-    ...       V(min=10.0, max=20.0, integer=False, levels=None)]
-    >>> sorted(map(tuple, generate(vs, "d-optimal", "linear", 4, n_levels=3).tolist()))
-    [(0.0, 10.0), (0.0, 20.0), (1.0, 10.0), (1.0, 20.0)]
-    """
+    level grid) or ``latin-hypercube`` (maximin, pyDOE3)."""
     lo = np.array([float(v.min) for v in variables])
     hi = np.array([float(v.max) for v in variables])
     if method == "latin-hypercube":

@@ -1,21 +1,20 @@
 """One executor path: every evaluation goes through a :class:`concurrent.futures.Executor`.
 
-``workers == 1``: an in-process executor (the futures run on submit); ``workers > 1``: a
-:class:`~concurrent.futures.ProcessPoolExecutor` whose workers die with their parent
-(Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when the parent process changes, so
-a ``kill -9`` of the parent leaves no worker holding memory or its stdout/stderr);
-Dask: ``Client(scheduler).get_executor()``. Evaluation errors are caught in the worker
-and become ``failed`` records; anything else a future raises (a dead worker, a lost
-scheduler) ends the study with a :class:`StudyError`, as does no evaluation finishing for
-``timeout`` seconds (default 300 s: a hundred times one NEDC simulation, ten times the
-longest cycle; with every Dask worker gone, tasks wait forever otherwise). Finished runs
-are in the archive and the same command resumes.
+``workers == 1``: in process (futures run on submit); ``workers > 1``: a process pool whose
+workers die with their parent (Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when
+the parent changes: a ``kill -9`` leaves no worker holding memory or the parent's
+stdout/stderr); Dask: ``Client(scheduler).get_executor()``. Evaluation errors become
+``failed`` records in the worker; anything else a future raises (dead worker, lost
+scheduler) is a :class:`StudyError`, as is no evaluation finishing for ``timeout`` s
+(default 300 s: ~100 NEDC runs, 10x the longest cycle; with every Dask worker gone, tasks
+would wait forever). Finished runs are archived and the same command resumes.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import numbers
 import os
 import signal
 import threading
@@ -30,7 +29,8 @@ TIMEOUT = 300.0
 
 
 @functools.lru_cache(maxsize=8)
-def _model(vehicle: str, controller: str | None) -> Any:
+def vehicle_model(vehicle: str, controller: str | None) -> Any:
+    """The vehicle (cached per process); ``controller`` passed only when given."""
     from fchv_dae import vehicles
 
     return vehicles.get(vehicle, controller=controller) if controller else vehicles.get(vehicle)
@@ -40,12 +40,8 @@ def simulate_metrics(params: dict, cycle: str, vehicle: str, controller: str | N
     """Default evaluator: simulate and return the numeric metrics (``simulate().attrs``)."""
     import fchv_dae
 
-    ds = fchv_dae.simulate(_model(vehicle, controller), fchv_dae.cycles.get(cycle), params)
-    out = {}
-    for k, v in ds.attrs.items():
-        with contextlib.suppress(TypeError, ValueError):
-            out[k] = float(v)
-    return out
+    ds = fchv_dae.simulate(vehicle_model(vehicle, controller), fchv_dae.cycles.get(cycle), params)
+    return {k: float(v) for k, v in ds.attrs.items() if isinstance(v, numbers.Real)}
 
 
 def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
@@ -53,9 +49,8 @@ def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
     """Run one evaluation in a worker: ``(status, message, metrics, elapsed_s)``."""
     t0 = time.perf_counter()
     try:
-        metrics = {str(k): float(v) for k, v in dict(evaluate(dict(params), cycle, vehicle,
-                                                               controller)).items()}
-        return "ok", "", metrics, time.perf_counter() - t0
+        out = dict(evaluate(dict(params), cycle, vehicle, controller))
+        return "ok", "", {str(k): float(v) for k, v in out.items()}, time.perf_counter() - t0
     except Exception as exc:
         return "failed", f"{type(exc).__name__}: {exc}"[:500], {}, time.perf_counter() - t0
 
@@ -94,13 +89,15 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
     if client is not None or scheduler:
         from distributed import Client
 
-        own = None if client is not None else Client(scheduler, timeout="30s")
+        try:
+            own = None if client is not None else Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         try:
             yield (client or own).get_executor(pure=False)
         finally:
-            if own is not None:
-                with contextlib.suppress(Exception):
-                    own.close(timeout=5)
+            with contextlib.suppress(Exception):
+                own and own.close(timeout=5)
         return
     if workers <= 1:
         yield InlineExecutor()
@@ -118,11 +115,7 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
 
 
 class Interrupted(BaseException):
-    """Ctrl-C or SIGTERM arrived (``signum``); raised between evaluations."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
+    """Ctrl-C or SIGTERM arrived (``args[0]``: the signal); raised between evaluations."""
 
 
 _STOP: list[int] = []

@@ -10,20 +10,9 @@ so far (feasible first; design or confirmation), moved inside the box; its surfa
 fitted (in the coded units of the whole box) to the design runs of rounds ``<= r`` inside
 that region and SQP stays in it. A point simulated before is not simulated again. The
 reported optimum is the round whose confirmation meets the constraints best, then has the
-best objective.
-
-Tables::
-
-    [design]
-    method = "d-optimal"     # full-factorial, latin-hypercube
-    model = "quadratic"      # linear, interaction
-    points = 30              # default 2 x the model's terms
-    seed = 1
-    levels = 5               # candidate levels per variable (a variable's own levels wins)
-    [optimizer]
-    rounds = 2
-    shrink = 0.5
-    starts = 5               # SQP starts
+best objective. Tables: ``[design]`` (method d-optimal | full-factorial | latin-hypercube,
+model linear | interaction | quadratic, points (default twice the terms), seed, levels,
+starts, replicates) and ``[optimizer]`` (rounds, shrink, starts, maxiter, ftol).
 """
 
 from __future__ import annotations
@@ -37,8 +26,7 @@ from pydantic import Field, ValidationInfo, model_validator
 from fchv_dae.errors import StudyError
 from fchv_dae.study import doe
 from fchv_dae.study.kinds import Context, point_id
-from fchv_dae.study.optimise import sqp_minimize
-from fchv_dae.study.rsm import fit
+from fchv_dae.study.optimise import fit, sqp_minimize
 from fchv_dae.study.spec import Model, Study
 from fchv_dae.study.store import metric_units
 
@@ -70,29 +58,24 @@ class Options(Model):
     def _fits(self, info: ValidationInfo) -> Options:
         variables = list((info.context or {}).get("variables", {}).values())
         d, p = self.design, doe.n_terms(self.design.model, len(variables))
-        n = n_points(self, variables)
+        n, grid = n_points(self, variables), doe.grid_size(variables, d.levels)
         if n < p:
             raise ValueError(f"design.points: {n} points cannot fit the {p} terms of the "
                              f"{d.model} model; set points >= {p} (about {2 * p} is good)")
-        if d.method != "latin-hypercube":
-            if doe.grid_size(variables, d.levels) > doe.MAX_CANDIDATES:
-                raise ValueError(f"design.levels: the grid exceeds {doe.MAX_CANDIDATES} "
-                                 f"points; lower levels or use latin-hypercube")
-            if d.method == "d-optimal" and not d.replicates and n > doe.grid_size(
-                    variables, d.levels):
-                raise ValueError(f"design.points: {n} exceeds the grid's distinct points; "
-                                 f"raise design.levels or set replicates = true")
-            if d.model == "quadratic" and any(doe.levels(v, d.levels).size < 3
-                                              for v in variables):
-                raise ValueError("design.levels: a quadratic needs >= 3 levels per variable")
+        if d.method != "latin-hypercube" and (grid > doe.MAX_CANDIDATES or (
+                d.method == "d-optimal" and not d.replicates and n > grid)):
+            raise ValueError(f"design.levels: {grid} grid points for {n} design points (at "
+                             f"most {doe.MAX_CANDIDATES}); change levels or points")
+        if d.model == "quadratic" and d.method != "latin-hypercube" and any(
+                doe.levels(v, d.levels).size < 3 for v in variables):
+            raise ValueError("design.levels: a quadratic needs >= 3 levels per variable")
         return self
 
 
 def n_points(o: Options, variables: list) -> int:
     d = o.design
-    if d.method == "full-factorial":
-        return doe.grid_size(variables, d.levels)
-    return d.points or 2 * doe.n_terms(d.model, len(variables))
+    return doe.grid_size(variables, d.levels) if d.method == "full-factorial" else (
+        d.points or 2 * doe.n_terms(d.model, len(variables)))
 
 
 def planned(study: Study) -> int:
@@ -141,7 +124,7 @@ def run(study: Study, ctx: Context) -> None:
     rows: list[tuple[int, np.ndarray]] = []  # (round, point) of every design point, once
     confirms: list[tuple[np.ndarray, dict]] = []
     history: dict[str, list] = {n: [] for n in ("obj", "con", "lo", "hi", "opt", "pred",
-                                                "conf", "feas", "r2", "r2p", "n")}
+                                                "conf", "r2", "r2p", "n")}
     for r in range(o.rounds):
         if r == 0:
             lo, hi = flo.copy(), fhi.copy()
@@ -172,7 +155,7 @@ def run(study: Study, ctx: Context) -> None:
                                  model, f"{m}@{c}")
         except StudyError:
             if r == 0:
-                ctx.checkpoint()
+                ctx.store.consolidate()
                 raise
             break  # a later round that cannot be fitted ends the sequence
         # ---- the objective and constraint surfaces (linear in the term vector)
@@ -184,16 +167,15 @@ def run(study: Study, ctx: Context) -> None:
         obj = sum(w * surface(study.objective, c) for c, w in study.weights.items())
         con = np.array([surface(mg, c) for _, mg in study.constraints for c in cycles]
                        ).reshape(-1, model.n_terms)
+        # SQP starts: the best complete runs; objective and margins scaled by their spread
         sign = -1.0 if study.sense == "maximize" else 1.0
         meas = [ctx.measure(recs) for _, recs in inside]
         ok = [i for i, mm in enumerate(meas) if mm is not None]
-        vals = np.array([study.measure({c: rr["metrics"] for c, rr in inside[i][1].items()})[0]
-                         for i in ok])
-        marg = np.array([study.measure({c: rr["metrics"] for c, rr in inside[i][1].items()}
-                                       )[1].ravel() for i in ok]).reshape(len(ok), -1)
+        got = [study.measure({c: rr["metrics"] for c, rr in inside[i][1].items()}) for i in ok]
+        vals, marg = np.array([g[0] for g in got]), np.array([g[1].ravel() for g in got])
         order = sorted(ok, key=lambda i: (meas[i][1] > 0, meas[i][0]))[: o.starts]
         s_obj = (float(np.std(vals)) or float(np.mean(np.abs(vals))) or 1.0) if ok else 1.0
-        s_con = np.array([float(np.std(marg[:, j])) or 1.0 if ok else 1.0
+        s_con = np.array([(float(np.std(marg[:, j])) or 1.0) if ok else 1.0
                           for j in range(con.shape[0])])
         c_obj, c_con = sign * obj / abs(s_obj), con / s_con[:, None]
         bounds = np.column_stack([doe.to_coded(lo, flo, fhi), doe.to_coded(hi, flo, fhi)])
@@ -213,23 +195,19 @@ def run(study: Study, ctx: Context) -> None:
         recs = ctx.evaluate([x], "confirm", r)[0]
         confirms.append((x, recs))
         got = ctx.measure(recs)
-        for key, val in (("obj", obj), ("con", con), ("lo", bounds[:, 0]),
-                         ("hi", bounds[:, 1]), ("opt", doe.to_coded(x, flo, fhi)),
-                         ("pred", float(model.matrix(res.x)[0] @ obj)),
-                         ("conf", math.nan if got is None else sign * got[0]),
-                         ("feas", int(got is not None and got[1] == 0.0)),
-                         ("r2", [fits[rc].r2 for rc in responses]),
-                         ("r2p", [fits[rc].r2_pred for rc in responses]),
-                         ("n", [fits[rc].n for rc in responses])):
+        for key, val in zip(history, (obj, con, bounds[:, 0], bounds[:, 1], doe.to_coded(
+                x, flo, fhi), float(model.matrix(res.x)[0] @ obj), math.nan if got is None
+                else sign * got[0], *([getattr(fits[rc], a) for rc in responses]
+                                      for a in ("r2", "r2_pred", "n"))), strict=True):
             history[key].append(val)
-        ctx.checkpoint()
+        ctx.store.consolidate()
     _results(study, ctx, model, responses, history, confirms)
 
 
 def _design(ctx: Context, rows: list, upto: int) -> list:
-    recs = ctx.evaluate([p for r, p in rows if r <= upto], "design", upto)
-    return [(r, p, rec) for (r, p), rec in zip([t for t in rows if t[0] <= upto], recs,
-                                               strict=True)]
+    mine = [t for t in rows if t[0] <= upto]
+    return [(*t, rec) for t, rec in zip(mine, ctx.evaluate([p for _, p in mine], "design",
+                                                             upto), strict=True)]
 
 
 def _results(study: Study, ctx: Context, model, responses, h, confirms) -> None:
@@ -254,8 +232,7 @@ def _results(study: Study, ctx: Context, model, responses, h, confirms) -> None:
         put(name, ("rounds", "variable"), h[key], "1", f"{long}, coded units", co)
     put("predicted", ("rounds",), h["pred"], u, "objective predicted by the surfaces")
     put("confirmed", ("rounds",), h["conf"], u, "objective simulated at the optimum")
-    put("feasible", ("rounds",), h["feas"], "1", "confirmation meets every constraint")
     for key, name in (("r2", "fit_r2"), ("r2p", "fit_r2_pred"), ("n", "fit_n")):
         put(name, ("rounds", "response"), h[key], "1", name.replace("_", " "), co)
-    ctx.set_attr("optimum", point_id(confirms[best][0]))
-    ctx.set_attr("selected_round", best)
+    ctx.store.set_attr("optimum", point_id(confirms[best][0]))
+    ctx.store.set_attr("selected_round", best)

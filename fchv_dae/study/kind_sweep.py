@@ -1,14 +1,6 @@
-"""``kind = "sweep"``: a full-factorial grid or a Latin hypercube, simulated, no fit.
-
-For maps and sensitivity plots (``fchv study plot`` draws every response over every
-variable). The best point (feasible first, then the objective) is reported. Table::
-
-    [design]
-    method = "full-factorial"   # or "latin-hypercube" (then points = N)
-    levels = 5                  # grid levels per variable (a variable's own levels wins)
-    points = 20
-    seed = 0
-"""
+"""``kind = "sweep"``: a full-factorial grid or Latin hypercube, no fit, for maps and
+sensitivity plots; the best point is reported. ``[design]``: method (full-factorial |
+latin-hypercube), levels (default 5), points (hypercube), seed."""
 
 from __future__ import annotations
 
@@ -57,4 +49,4 @@ def run(study: Study, ctx: Context) -> None:
     ranked = sorted((m[1] > 0, m[1], m[0], i) for i, r in enumerate(recs)
                     if (m := ctx.measure(r)) is not None)
     if ranked:
-        ctx.set_attr("optimum", point_id(pts[ranked[0][3]]))
+        ctx.store.set_attr("optimum", point_id(pts[ranked[0][3]]))

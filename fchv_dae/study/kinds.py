@@ -1,20 +1,13 @@
 """The study-kind protocol and :func:`run_study`.
 
-A kind is one module ``fchv_dae/study/kind_<name>.py`` (``kind = "<name>"`` in
-``[study]``) with
-
-* ``Options``: a pydantic model of the kind's own TOML tables (``[design]``, ...);
-* ``planned(study) -> int``: the number of evaluations it expects (for progress and the
-  interrupt message);
-* ``run(study, ctx)``: the method, written as plain sequential code on a
-  :class:`Context`: ``ctx.evaluate(points, role, round)`` runs the points on every cycle
-  (in parallel, skipping those the archive already holds, so a rerun resumes), and
-  ``ctx.put(name, DataArray)`` / ``ctx.set_attr`` record its results for the report.
-
-The schema core, the store and the report know no kind. Kinds here: ``rsm`` (D-optimal
-design, quadratic response surfaces and SQP in sequential rounds, Xuan, Kim & Kim 2011),
-``sweep`` (full factorial or Latin hypercube, no fit) and ``direct`` (scipy's SLSQP or
-COBYLA on the simulator itself).
+A kind is one module ``fchv_dae/study/kind_<name>.py`` (``kind = "<name>"``) with
+``Options`` (a pydantic model of its own TOML tables), ``planned(study) -> int`` (the
+evaluations it expects, for the interrupt message) and ``run(study, ctx)``: the method as
+plain sequential code on a :class:`Context`, whose ``evaluate(points, role, round)`` runs
+points on every cycle in parallel, skipping those the archive holds (so a rerun resumes),
+and whose ``put`` (and ``store.set_attr``) leave results for the report. The schema core, the store
+and the report know no kind. Kinds here: ``rsm`` (Xuan, Kim & Kim 2011), ``sweep``,
+``direct``.
 """
 
 from __future__ import annotations
@@ -24,7 +17,6 @@ import importlib
 import math
 import pkgutil
 import signal
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -56,14 +48,14 @@ def point_id(point: np.ndarray | None) -> str:
 class Context:
     """What a kind sees of a running study."""
 
-    def __init__(self, study: Study, store: Store, ex: Any, evaluate: Any, timeout: float,
-                 planned: int, progress: bool):
-        self.study, self.store, self.ex, self.fn = study, store, ex, evaluate
-        self.timeout, self.planned, self.progress = timeout, planned, progress
+    def __init__(self, study: Study, store: Store, ex: Any, evaluate: Any, timeout: float):
+        self.study, self.store, self.ex, self.fn, self.timeout = study, store, ex, evaluate, \
+            timeout
 
     def _check(self, status: str, msg: str, metrics: dict) -> tuple[str, str]:
         if status != "ok":
             return status, msg
+        limit = self.study.validity.trace_max_error_kmh
         for m in self.study.responses:
             if m not in metrics:
                 return "failed", f"metric {m!r} missing from the result"
@@ -72,10 +64,8 @@ class Context:
                 return "invalid", f"{m} = {v} (not finite)"
             if m.startswith("soc_") and not 0.0 <= v <= 1.0:
                 return "invalid", f"{m} = {v:.6g}, outside [0, 1]"
-        limit = self.study.validity.trace_max_error_kmh
-        if metrics.get("trace_max_error_kmh", 0.0) > limit:
-            return "invalid", (f"trace_max_error_kmh = {metrics['trace_max_error_kmh']:.3g} "
-                               f"> validity limit {limit:g}")
+            if m == "trace_max_error_kmh" and v > limit:
+                return "invalid", f"{m} = {v:.3g} > validity limit {limit:g}"
         return "ok", ""
 
     def evaluate(self, points: list[np.ndarray | None], role: str, rnd: int = 0
@@ -96,16 +86,9 @@ class Context:
             self.store.add({"key": key, "status": status, "message": msg, "role": role,
                             "round": rnd, "cycle": cycle, "elapsed_s": result[3], "x": x,
                             "metrics": result[2]})
-            if self.progress:
-                print(f"\r{s.name}: {len(self.store.records)}/{self.total} runs", end="",
-                      file=sys.stderr, flush=True)
 
         execute.run(self.ex, tasks, done, self.timeout)
         return [{c: self.store.records[k] for c, k in ks.items()} for ks in keys]
-
-    @property
-    def total(self) -> int:
-        return max(self.planned, len(self.store.records))
 
     def measure(self, recs: dict[str, dict]) -> tuple[float, float] | None:
         """``(objective in minimise sense, worst violation)`` of a point, or ``None``."""
@@ -121,17 +104,11 @@ class Context:
         self.store.put(name, xr.DataArray(np.asarray(values), dims=dims, coords=coords,
                                           attrs={"units": units, "long_name": long_name}))
 
-    def set_attr(self, name: str, value: Any) -> None:
-        self.store.set_attr(name, value)
-
-    def checkpoint(self) -> None:
-        self.store.consolidate()
-
 
 def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
               scheduler: str | None = None, client: Any = None, evaluate: Any = None,
               restart: bool = False, retry_failed: bool = False,
-              timeout: float = execute.TIMEOUT, progress: bool = False) -> xr.Dataset:
+              timeout: float = execute.TIMEOUT) -> xr.Dataset:
     """Run or resume a study into the archive ``out``; return the archive's Dataset.
 
     ``evaluate(params, cycle, vehicle, controller) -> {metric: value}`` replaces the
@@ -143,28 +120,23 @@ def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
         study = Study.from_toml(study)
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
         raise StudyError(f"--workers: must be an integer from 1 to 256, got {workers!r}")
-    table = study.check()
-    var_attrs = {v.path: {"units": table[v.path]["unit"], "long_name":
-                          table[v.path]["description"], "valid_min": v.min, "valid_max": v.max,
-                          "integer": int(v.integer)} for v in study.variables}
-    kind = load(study.kind)
+    t = study.check()
+    var_attrs = {v.path: {"units": t[v.path]["unit"], "long_name": t[v.path]["description"],
+                          "valid_min": v.min, "valid_max": v.max, "integer": int(v.integer)}
+                 for v in study.variables}
+    kind, store = load(study.kind), None
     planned = kind.planned(study)
-    store = None
     try:
         with execute.interrupts(), Store(out, study.to_toml(), var_attrs, restart,
                                          retry_failed) as store:
             with execute.executor(workers, scheduler, client) as ex:
-                ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout,
-                              planned, progress and sys.stderr.isatty())
+                ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout)
                 kind.run(study, ctx)
             if store.dirty:
                 store.set_attr("finished", now())
             return store.dataset()
     except (KeyboardInterrupt, execute.Interrupted) as exc:
         n = 0 if store is None else len(store.records)
-        code = 128 + getattr(exc, "signum", signal.SIGINT)
+        code = 128 + (exc.args[0] if isinstance(exc, execute.Interrupted) else signal.SIGINT)
         raise StudyInterrupted(f"interrupted after {n} of {max(planned, n)} runs; run the "
                                f"same command to resume", code) from None
-    finally:
-        if progress and sys.stderr.isatty():
-            print(file=sys.stderr)

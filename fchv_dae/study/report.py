@@ -16,16 +16,14 @@ import xarray as xr
 from fchv_dae.errors import StudyError
 from fchv_dae.study import doe
 from fchv_dae.study.spec import Study
+from fchv_dae.study.store import records_of
 
 
-def _points(ds: xr.Dataset, study: Study) -> dict[str, dict]:
+def _points(ds: xr.Dataset) -> dict[str, dict]:
     """``{point id: {cycle: (status, metrics)}}`` from the evaluation table."""
-    ms = [v for v in ds.data_vars if ds[v].attrs.get("metric") == 1]
     out: dict[str, dict] = {}
-    for i, key in enumerate(ds["key"].values):
-        cycle, pid = str(key).split("@", 1)
-        out.setdefault(pid, {})[cycle] = (str(ds["status"].values[i]),
-                                          {m: float(ds[m].values[i]) for m in ms})
+    for r in records_of(ds):
+        out.setdefault(r["key"].split("@", 1)[1], {})[r["cycle"]] = (r["status"], r["metrics"])
     return out
 
 
@@ -52,7 +50,7 @@ def summary_text(ds: xr.Dataset) -> str:
              f"{st.count('invalid')} (physically invalid: kept out of fits)"]
     for i in [i for i, s in enumerate(st) if s != "ok"][:5]:
         lines.append(f"  {st[i]} {ds['key'].values[i]}: {ds['message'].values[i]}")
-    pts = _points(ds, study)
+    pts = _points(ds)
     base = _measure(study, pts.get("default"))
     if base is not None:
         lines.append(f"baseline (defaults): {study.sense} {study.objective_text} = "
@@ -76,9 +74,8 @@ def summary_text(ds: xr.Dataset) -> str:
                                                        if "fit_r2" in ds else ""))
         for r in range(ds.sizes["rounds"]):
             pred = float(ds["predicted"][r]) if "predicted" in ds else np.nan
-            fit = ""
-            if "fit_r2" in ds:
-                fit = f"  {float(ds['fit_r2'][r, 0]):.3f} / {float(ds['fit_r2_pred'][r, 0]):.3f}"
+            fit = (f"  {float(ds['fit_r2'][r, 0]):.3f} / {float(ds['fit_r2_pred'][r, 0]):.3f}"
+                   if "fit_r2" in ds else "")
             lines.append(f"{r:>5}  {pred:>9.5g}  {float(ds['confirmed'][r]):>9.5g}{fit}")
     return "\n".join(lines)
 
@@ -95,12 +92,9 @@ def plot_study(ds: xr.Dataset, path: str | Path, x: str | None = None,
     """Figure: the fitted objective over ``x`` and ``y`` (default: the first two
     variables) with the constraint boundary, the round history, and each non-constant
     response over each variable. Units on every axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fchv_dae.files import atomic_write
+    from fchv_dae.plot import save_figure
 
     study = Study.from_text(ds.attrs["study_toml"], "archive study_toml")
     names = study.variable_names
@@ -136,10 +130,9 @@ def plot_study(ds: xr.Dataset, path: str | Path, x: str | None = None,
             ax.scatter(ds[v].values[ok], ds[m].values[ok], s=10)
             ax.set(xlabel=_label(ds, v), ylabel=_label(ds, m))
     fig.tight_layout()
-    path = Path(path)
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
-    return path
+    return Path(path)
 
 
 def _surface(ds: xr.Dataset, study: Study, ax, x: str, y: str) -> None:

@@ -1,43 +1,34 @@
-"""Study declaration: a TOML file validated by pydantic models.
+"""Study declaration: a TOML file validated by pydantic models (README, "Studies").
 
-Core tables (every kind)::
-
-    [study]
-    name = "paper-nedc"
-    vehicle = "paper_fchv"
-    controller = "ecms"          # optional: the vehicle's energy-management strategy
-    kind = "rsm"                 # rsm (default), sweep, direct: fchv_dae/study/kind_<kind>.py
-    cycles = ["NEDC"]            # or [{ name = "NEDC", weight = 0.4 }, ...]
-    baseline = true              # also run the vehicle's defaults (with [fixed] applied)
-
-    [variables]                  # any parameter, the controller's tuning included
-    "hcu.ap_threshold" = { min = 0.1, max = 0.6 }
-    "stack.n_cells" = { min = 80, max = 160, integer = true }
-
-    [fixed]
-    "battery.soc0" = 0.7
-
-    [objective]
-    minimize = "h2_consumed_g"   # or maximize; a linear expression of metrics
-
-    [[constraints]]              # hold on every cycle
-    name = "soc-recovery"
-    expr = "soc_final - soc_initial >= 0"
-
-    [validity]                   # runs breaking these are "invalid", kept out of fits
-    trace_max_error_kmh = 2.0
-
-Every other table belongs to the kind (its ``Options`` model): ``[design]`` and
-``[optimizer]`` for ``rsm``, see the kind modules. With several cycles the objective is
-the weight-averaged objective expression. Errors are one :class:`StudyError` line naming
+Core tables, for every kind: ``[study]`` (name, vehicle, optional controller, kind,
+cycles with weights, baseline), ``[variables]`` (any parameter path with min, max,
+integer, levels: the controller's tuning too), ``[fixed]``, ``[objective]`` (minimize or
+maximize a linear expression of metrics), ``[[constraints]]`` (name, expr; hold on every
+cycle) and ``[validity]`` (limits beyond which a run is ``invalid``). Every other table
+belongs to the kind's ``Options`` model. Errors are one :class:`StudyError` line naming
 the field path (``design.points: ...``), with "did you mean" for misspelt names.
+
+Expressions are linear combinations of metric names (``0.5*soc_final - soc_initial + 1``)
+parsed with :mod:`ast`: nothing is evaluated, so a study file cannot run code. A
+constraint ``a >= b`` (or ``<=``) has the *margin* ``a - b`` (``b - a``), ``>= 0`` when
+it holds.
+
+>>> e = parse_constraint("2*soc_final - soc_initial >= -1")
+>>> e.metrics, e.evaluate({"soc_final": 0.75, "soc_initial": 0.5})
+(('soc_final', 'soc_initial'), 2.0)
+>>> parse("__import__('os')")
+Traceback (most recent call last):
+fchv_dae.errors.StudyError: expression: "__import__('os')" is not allowed in ...
 """
 
 from __future__ import annotations
 
+import ast
 import difflib
 import re
 import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +37,6 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from fchv_dae.errors import StudyError
-from fchv_dae.study import expr
 
 #: Metrics every simulation reports (``simulate(...).attrs``); besides these, names of the
 #: forms ``time_in_<mode>_s`` and ``energy_<term>_J`` are accepted.
@@ -55,6 +45,82 @@ KNOWN_METRICS = ("h2_consumed_g", "h2_g_per_100km", "distance_km", "soc_initial"
                  "energy_balance_error", "n_events", "fc_nominal_power_w", "fc_max_power_w",
                  "hcu_p_threshold_w")
 _PATTERNS = re.compile(r"^(time_in_\w+_s|energy_\w+_J|h2_corrected_g)$")
+
+
+@dataclass(frozen=True)
+class Linear:
+    """``const + sum(coef * metric)``; ``coefs`` sorted by name, zero terms dropped."""
+
+    coefs: tuple[tuple[str, float], ...] = ()
+    const: float = 0.0
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.coefs)
+
+    def evaluate(self, metrics: Mapping[str, float]) -> float:
+        return self.const + sum(c * float(metrics[n]) for n, c in self.coefs)
+
+    def plus(self, other: Linear, f: float = 1.0) -> Linear:
+        """``self + f * other``."""
+        merged = dict(self.coefs)
+        for n, c in other.coefs:
+            merged[n] = merged.get(n, 0.0) + f * c
+        return Linear(tuple(sorted((n, c) for n, c in merged.items() if c != 0.0)),
+                      self.const + f * other.const)
+
+
+def _node(node: ast.AST, text: str, where: str) -> Linear:
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return Linear((), float(node.value))
+    if isinstance(node, ast.Name):
+        return Linear(((node.id, 1.0),))
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
+        return Linear().plus(_node(node.operand, text, where),
+                             -1.0 if isinstance(node.op, ast.USub) else 1.0)
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Add | ast.Sub | ast.Mult | ast.Div):
+        a, b = _node(node.left, text, where), _node(node.right, text, where)
+        if isinstance(node.op, ast.Add | ast.Sub):
+            return a.plus(b, 1.0 if isinstance(node.op, ast.Add) else -1.0)
+        if isinstance(node.op, ast.Mult) and not (a.coefs and b.coefs):
+            return Linear().plus(b, a.const) if not a.coefs else Linear().plus(a, b.const)
+        if isinstance(node.op, ast.Div) and not b.coefs and b.const != 0.0:
+            return Linear().plus(a, 1.0 / b.const)
+        raise StudyError(f"{where}: {text!r} is not linear; multiply or divide metrics only "
+                         f"by non-zero numbers")
+    seg = ast.get_source_segment(text, node) or type(node).__name__
+    raise StudyError(f"{where}: {seg!r} is not allowed in {text!r}; write a linear "
+                     f"combination of metric names and numbers with + - * /")
+
+
+def _parse(text: str, where: str, compare: bool) -> Linear:
+    try:
+        node = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError as exc:
+        raise StudyError(f"{where}: cannot parse {text!r} ({exc.msg}); fix the syntax") from None
+    if compare:
+        if not (isinstance(node, ast.Compare) and len(node.ops) == 1
+                and isinstance(node.ops[0], ast.GtE | ast.LtE)):
+            raise StudyError(f"{where}: {text!r} is not one comparison; write "
+                             f"'<expression> >= <number>' or '<expression> <= <number>'")
+        a, b = (_node(n, text.strip(), where) for n in (node.left, node.comparators[0]))
+        e = a.plus(b, -1.0) if isinstance(node.ops[0], ast.GtE) else b.plus(a, -1.0)
+    else:
+        e = _node(node, text.strip(), where)
+    if not e.metrics:
+        raise StudyError(f"{where}: {text!r} names no metric; use a metric such as "
+                         f"h2_consumed_g")
+    return e
+
+
+def parse(text: str, where: str = "expression") -> Linear:
+    """A linear expression of metrics."""
+    return _parse(text, where, False)
+
+
+def parse_constraint(text: str, where: str = "constraint") -> Linear:
+    """The margin of ``a >= b`` or ``a <= b``."""
+    return _parse(text, where, True)
 
 
 class Model(BaseModel):
@@ -131,20 +197,18 @@ class Core(Model):
         return self
 
 
-def _field_names(model: type[BaseModel], out: set[str]) -> set[str]:
+def _names(model: Any) -> set[str]:
+    """Field names of a model and of the models in its fields (for "did you mean")."""
+    out = set()
     for name, f in model.model_fields.items():
-        out.add(name)
-        for t in getattr(f.annotation, "__args__", (f.annotation,)):
-            if isinstance(t, type) and issubclass(t, BaseModel):
-                _field_names(t, out)
+        out |= {name}.union(*(_names(t) for t in getattr(f.annotation, "__args__",
+                                                             (f.annotation,))
+                              if isinstance(t, type) and issubclass(t, BaseModel)))
     return out
 
 
 def _explain(exc: ValidationError, models: list[type[BaseModel]]) -> str:
-    names = set()
-    for m in models:
-        _field_names(m, names)
-    out = []
+    names, out = set().union(*map(_names, models)), []
     for e in exc.errors()[:3]:
         loc = ".".join(f'"{p}"' if isinstance(p, str) and "." in p else str(p)
                        for p in e["loc"])
@@ -158,7 +222,7 @@ def _explain(exc: ValidationError, models: list[type[BaseModel]]) -> str:
     return "; ".join(out)
 
 
-def _metrics(e: expr.Linear, where: str) -> expr.Linear:
+def _metrics(e: Linear, where: str) -> Linear:
     for name in e.metrics:
         if name not in KNOWN_METRICS and not _PATTERNS.match(name):
             close = difflib.get_close_matches(name, KNOWN_METRICS, n=2)
@@ -170,24 +234,8 @@ def _metrics(e: expr.Linear, where: str) -> expr.Linear:
 
 class Study:
     """A validated study. Build with :meth:`from_toml`, :meth:`from_text` or
-    :meth:`from_dict`; :meth:`to_toml` writes it back (tomli-w).
-
-    >>> s = Study.from_text('''
-    ... [study]
-    ... name = "demo"
-    ... vehicle = "paper_fchv"
-    ... cycles = [{ name = "NEDC", weight = 1 }, { name = "ece-15", weight = 3 }]
-    ... [variables]
-    ... "hcu.p_threshold" = { min = 2000.0, max = 10000.0 }
-    ... [objective]
-    ... minimize = "h2_g_per_100km"
-    ... [design]
-    ... points = 5
-    ... ''')
-    >>> s.weights, s.options.design.points
-    ({'NEDC': 0.25, 'ECE15': 0.75}, 5)
-    >>> Study.from_text(s.to_toml()).data == s.data
-    True
+    :meth:`from_dict`; :meth:`to_toml` writes it back (tomli-w). Cycle names are
+    canonical (``"ece-15"`` is ``ECE15``), weights normalised (:attr:`weights`).
     """
 
     def __init__(self, core: Core, options: BaseModel, data: dict[str, Any]):
@@ -214,14 +262,12 @@ class Study:
         self.fixed = dict(core.fixed)
         self.sense = "minimize" if core.objective.minimize is not None else "maximize"
         text = core.objective.minimize or core.objective.maximize
-        self.objective = _metrics(expr.parse(text, f"objective.{self.sense}"),
-                                  f"objective.{self.sense}")
-        self.objective_text = text
-        self.constraints = [(c.name or f"c{i}", _metrics(expr.parse_constraint(
+        where, self.objective_text = f"objective.{self.sense}", text
+        self.objective = _metrics(parse(text, where), where)
+        self.constraints = [(c.name or f"c{i}", _metrics(parse_constraint(
             c.expr, f"constraints.{i}.expr"), f"constraints.{i}.expr"))
             for i, c in enumerate(core.constraints)]
 
-    # ------------------------------------------------------------------ reading, writing
     @classmethod
     def from_toml(cls, path: str | Path) -> Study:
         path = Path(path)
@@ -229,11 +275,9 @@ class Study:
             raise StudyError(f"study file {str(path)!r}: not a .toml file; give the study's "
                              f".toml path")
         try:
-            raw = path.read_bytes()
+            text = path.read_bytes().decode("utf-8")
         except OSError as exc:
             raise StudyError(f"study file {str(path)!r}: cannot be read ({exc.strerror})") from None
-        try:
-            text = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise StudyError(f"{path}: not UTF-8 text (byte {exc.start}); save the study file "
                              f"as UTF-8") from None
@@ -258,19 +302,15 @@ class Study:
             models.append(kind.Options)
             rest = {k: v for k, v in data.items() if k not in Core.model_fields}
             options = kind.Options.model_validate(rest, context={"variables": core.variables})
+            return cls(core, options, data)
         except ValidationError as exc:
             raise StudyError(f"{origin}: {_explain(exc, models)}") from None
-        except StudyError as exc:
-            raise StudyError(f"{origin}: {exc}") from None
-        try:
-            return cls(core, options, data)
         except StudyError as exc:
             raise StudyError(f"{origin}: {exc}") from None
 
     def to_toml(self) -> str:
         return tomli_w.dumps(self.data)
 
-    # ------------------------------------------------------------------ derived values
     @property
     def variable_names(self) -> list[str]:
         return [v.path for v in self.variables]
@@ -304,11 +344,10 @@ class Study:
 
     def check(self) -> dict[str, dict[str, Any]]:
         """Check the parameter paths against the vehicle; return their table rows."""
-        from fchv_dae import vehicles
+        from fchv_dae.study.execute import vehicle_model
 
         try:
-            model = (vehicles.get(self.vehicle, controller=self.controller) if self.controller
-                     else vehicles.get(self.vehicle))
+            model = vehicle_model(self.vehicle, self.controller)
         except Exception as exc:  # the registry's own error names the known ones
             raise StudyError(f"study.vehicle/controller: {exc}") from None
         table = {r["path"]: r for r in model.parameter_table() if not r.get("derived")}

@@ -1,13 +1,12 @@
 """The study archive: one tidy netCDF Dataset over an ``eval`` dimension is the state.
 
-One row per evaluation (a parameter point on one cycle; design, baseline, confirmation
-and optimiser runs alike): ``key`` (``"<cycle>@<point>"``, unique), ``status``
-(``ok``, ``failed``: the simulation raised; ``invalid``: physically invalid result, kept
-out of fits), ``message``, ``role``, ``round``, ``cycle``, ``elapsed_s``, one variable per
-design variable (``hcu.p_threshold``, with its ``units`` and box as
-``valid_min``/``valid_max``) and one per metric (``h2_consumed_g`` in g, ...). A kind
-adds its results over its own dimensions (``round``, ``term``, ...). Every numeric
-variable has CF ``units``; the study file is in the ``study_toml`` attribute.
+One row per evaluation (a point on one cycle: design, baseline, confirmation, optimiser
+runs alike): ``key`` (``"<cycle>@<point>"``), ``status`` (``ok``; ``failed``: it raised;
+``invalid``: physically invalid, kept out of fits), ``message``, ``role``, ``round``,
+``cycle``, ``elapsed_s``, one variable per design variable (``hcu.p_threshold``, with
+``units`` and the box as ``valid_min``/``valid_max``) and per metric (``h2_consumed_g``
+in g). Kinds add results over their own dimensions (``rounds``, ``term``). Every numeric
+variable has CF ``units``; the study file is the ``study_toml`` attribute.
 
 Writes: each finished evaluation is one small file in ``<archive>.parts/`` (O(1) per
 evaluation, atomic rename); :meth:`Store.consolidate` merges them into the archive
@@ -40,11 +39,8 @@ _SUFFIX_UNITS = (("_g_per_100km", "g/(100 km)"), ("_kmh", "km/h"), ("_km", "km")
 
 
 def metric_units(name: str) -> str:
-    """Units of a metric from its name's suffix (``"1"``: dimensionless).
-
-    >>> metric_units("h2_g_per_100km"), metric_units("soc_final"), metric_units("time_in_x_s")
-    ('g/(100 km)', '1', 's')
-    """
+    """Units of a metric from its name's suffix, e.g. ``h2_g_per_100km``: ``g/(100 km)``,
+    ``time_in_Cruise_s``: ``s``, ``soc_final``: ``1`` (dimensionless)."""
     return next((u for s, u in _SUFFIX_UNITS if name.endswith(s)), "1")
 
 
@@ -77,9 +73,9 @@ def load(path: str | Path) -> xr.Dataset:
 def to_dataset(records: list[dict], var_attrs: dict[str, dict], results: dict | None = None,
                attrs: dict | None = None) -> xr.Dataset:
     """The tidy Dataset of evaluation records (and a kind's results)."""
-    col = {k: [r[k] for r in records] for k in ("key", "status", "message", "role", "cycle")}
-    data: dict[str, Any] = {k: ("eval", np.array(v, dtype=object), {"long_name": k})
-                            for k, v in col.items()}
+    data: dict[str, Any] = {k: ("eval", np.array([r[k] for r in records], dtype=object),
+                                {"long_name": k})
+                            for k in ("key", "status", "message", "role", "cycle")}
     data["round"] = ("eval", np.array([r["round"] for r in records], dtype=np.int32),
                      {"units": "1", "long_name": "round that first asked for the evaluation"})
     data["elapsed_s"] = ("eval", np.array([r["elapsed_s"] for r in records], dtype=float),
@@ -87,31 +83,22 @@ def to_dataset(records: list[dict], var_attrs: dict[str, dict], results: dict | 
     for p, a in var_attrs.items():
         data[p] = ("eval", np.array([r["x"].get(p, math.nan) for r in records], dtype=float),
                    {**a, "design_variable": 1})
-    metrics = sorted({m for r in records for m in r["metrics"]})
-    for m in metrics:
+    for m in sorted({m for r in records for m in r["metrics"]}):
         data[m] = ("eval", np.array([r["metrics"].get(m, math.nan) for r in records], float),
                    {"units": metric_units(m), "long_name": m, "metric": 1})
-    ds = xr.Dataset(data, attrs={MARK: 1, "Conventions": "CF-1.10", **(attrs or {})})
-    for name, da in (results or {}).items():
-        ds[name] = da
-    return ds
+    return xr.Dataset(data, attrs={MARK: 1, "Conventions": "CF-1.10", **(attrs or {})}
+                      ).assign(results or {})
 
 
 def records_of(ds: xr.Dataset) -> list[dict]:
     xs = [v for v in ds.data_vars if ds[v].attrs.get("design_variable") == 1]
     ms = [v for v in ds.data_vars if ds[v].attrs.get("metric") == 1]
-    out = []
-    for i in range(ds.sizes.get("eval", 0)):
-        out.append({k: str(ds[k].values[i]) for k in ("key", "status", "message", "role",
-                                                        "cycle")}
-                   | {"round": int(ds["round"].values[i]),
-                      "elapsed_s": float(ds["elapsed_s"].values[i]),
-                      "x": {p: float(ds[p].values[i]) for p in xs
-                            if math.isfinite(ds[p].values[i])},
-                      "metrics": {m: float(ds[m].values[i]) for m in ms
-                                  if not np.isnan(ds[m].values[i]) or ds.status.values[i]
-                                  == "invalid"}})
-    return out
+    v = {k: ds[k].values for k in ds.data_vars if "eval" in ds[k].dims}
+    return [{k: str(v[k][i]) for k in ("key", "status", "message", "role", "cycle")}
+            | {"round": int(v["round"][i]), "elapsed_s": float(v["elapsed_s"][i]),
+               "x": {p: float(v[p][i]) for p in xs if math.isfinite(v[p][i])},
+               "metrics": {m: float(v[m][i]) for m in ms if not np.isnan(v[m][i])
+                           or v["status"][i] == "invalid"}} for i in range(len(v["key"]))]
 
 
 def _write(ds: xr.Dataset, path: Path, fsync: bool) -> None:

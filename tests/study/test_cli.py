@@ -29,7 +29,7 @@ levels = 4
 def test_run_show_plot(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tiny.toml").write_text(STUDY)
-    assert main(["study", "run", "tiny.toml", "--no-progress"]) == 0
+    assert main(["study", "run", "tiny.toml"]) == 0
     out = capsys.readouterr().out
     assert "failed 0, invalid 0" in out and "wrote tiny.nc" in out
     assert "optimum: hcu.p_threshold = " in out and " W" in out

@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 
 from fchv_dae.study import doe
-from fchv_dae.study.optimise import sqp_minimize
-from fchv_dae.study.rsm import fit
+from fchv_dae.study.optimise import fit, sqp_minimize
 
 
-@pytest.mark.parametrize("name", ["doe", "rsm", "optimise", "expr", "spec", "store"])
+@pytest.mark.parametrize("name", ["doe", "optimise", "spec", "store"])
 def test_docstring_examples(name):
     module = importlib.import_module(f"fchv_dae.study.{name}")
     res = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)

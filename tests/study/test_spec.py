@@ -7,6 +7,7 @@ from conftest import tiny
 
 from fchv_dae.errors import StudyError
 from fchv_dae.study import Study
+from fchv_dae.study.execute import vehicle_model
 from fchv_dae.study.spec import KNOWN_METRICS
 
 
@@ -102,6 +103,7 @@ def test_controller_is_passed_to_the_vehicle_registry_only_when_given(tmp_path, 
         return real(name)
 
     monkeypatch.setattr(vehicles, "get", spy)
+    vehicle_model.cache_clear()
     Study.from_toml(tiny(tmp_path)).check()
     s = Study.from_toml(tiny(tmp_path, study_extra='controller = "ecms"'))
     assert s.controller == "ecms"
