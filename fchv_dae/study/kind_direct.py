@@ -84,9 +84,8 @@ def run(study: Study, ctx: Context) -> None:
 
     z0 = doe.to_coded(start, flo, fhi)
     scale = abs(values(z0)[0]) or 1.0
-    n_con = values(z0)[1].size
     cons = [{"type": "ineq", "fun": lambda z, j=j: values(z)[1][j],
-             "jac": lambda z, j=j: values(z)[3][j]} for j in range(n_con)]
+             "jac": lambda z, j=j: values(z)[3][j]} for j in range(values(z0)[1].size)]
 
     def step_done(z: np.ndarray, *_: object) -> None:
         history.append(sign * values(z)[0])

@@ -116,24 +116,23 @@ def run(study: Study, ctx: Context) -> None:
     d, o = study.options.design, study.options.optimizer
     flo, fhi = study.bounds
     integer = np.array([v.integer for v in study.variables])
-    names, cycles, k = study.variable_names, study.cycles, len(study.variables)
-    model = doe.PolynomialModel(d.model, names)
+    cycles, k = study.cycles, len(study.variables)
+    model = doe.PolynomialModel(d.model, study.variable_names)
     responses = [(m, c) for m in study.responses for c in cycles]
     if study.baseline:
         ctx.evaluate([None], "baseline", 0)
-    rows: list[tuple[int, np.ndarray]] = []  # (round, point) of every design point, once
-    confirms: list[tuple[np.ndarray, dict]] = []
-    history: dict[str, list] = {n: [] for n in ("obj", "con", "lo", "hi", "opt", "pred",
-                                                "conf", "r2", "r2p", "n")}
+    rows: list = []  # (round, point) of every design point, once; confirms: (point, recs)
+    confirms: list = []
+    history: dict = {n: [] for n in ("obj", "con", "lo", "hi", "opt", "pred", "conf", "r2",
+                                     "r2p", "n")}
     for r in range(o.rounds):
-        if r == 0:
-            lo, hi = flo.copy(), fhi.copy()
-        else:
+        lo, hi = flo.copy(), fhi.copy()
+        if r > 0:
             cands = [(p, recs) for _, p, recs in _design(ctx, rows, r - 1)] + confirms
-            ranked = sorted(cands, key=lambda c: _rank(ctx, c[1]))
-            if not ranked or ctx.measure(ranked[0][1]) is None:
+            best = min(cands, key=lambda c: _rank(ctx, c[1]))  # ties: the earlier point
+            if ctx.measure(best[1]) is None:
                 break
-            lo, hi = trust_region(study, ranked[0][0].astype(float), o.shrink ** r)
+            lo, hi = trust_region(study, best[0].astype(float), o.shrink ** r)
         region = [v.model_copy(update={"min": a, "max": b})
                   for v, a, b in zip(study.variables, lo, hi, strict=True)]
         pts = doe.generate(region, d.method, d.model, n_points(study.options, region),
@@ -211,20 +210,17 @@ def _design(ctx: Context, rows: list, upto: int) -> list:
 
 
 def _results(study: Study, ctx: Context, model, responses, h, confirms) -> None:
-    if not confirms:
-        return
     best = min(range(len(confirms)), key=lambda i: _rank(ctx, confirms[i][1]))
     u = metric_units(study.objective.metrics[0])
-    names = study.variable_names
-    labels = [f"{n}@{c}" for n, _ in study.constraints for c in study.cycles]
-    resp = [f"{m}@{c}" for m, c in responses]
-    co = {"variable": names, "term": model.term_names, "constraint": labels, "response": resp}
+    co = {"variable": study.variable_names, "term": model.term_names,
+          "constraint": [f"{n}@{c}" for n, _ in study.constraints for c in study.cycles],
+          "response": [f"{m}@{c}" for m, c in responses]}
     put = ctx.put
     put("surface_powers", ("term", "variable"), model.powers, "1",
         "exponent of each coded variable in each term", co)
     put("objective_coef", ("rounds", "term"), h["obj"], u, "fitted objective surface", co)
     put("constraint_coef", ("rounds", "constraint", "term"),
-        np.array(h["con"]).reshape(len(h["obj"]), len(labels), -1), "1",
+        np.array(h["con"]).reshape(len(h["obj"]), len(co["constraint"]), -1), "1",
         "fitted constraint margins (>= 0 holds), in the units of each expression", co)
     for key, name, long in (("lo", "region_min", "trust region lower end"),
                             ("hi", "region_max", "trust region upper end"),

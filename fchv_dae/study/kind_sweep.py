@@ -30,11 +30,6 @@ class Options(Model):
     design: Design = Design()
 
 
-def _points(study: Study):
-    d = study.options.design
-    return doe.generate(study.variables, d.method, "linear", d.points, d.seed, d.levels)
-
-
 def planned(study: Study) -> int:
     d = study.options.design
     n = d.points if d.method == "latin-hypercube" else doe.grid_size(study.variables, d.levels)
@@ -44,7 +39,8 @@ def planned(study: Study) -> int:
 def run(study: Study, ctx: Context) -> None:
     if study.baseline:
         ctx.evaluate([None], "baseline", 0)
-    pts = _points(study)
+    d = study.options.design
+    pts = doe.generate(study.variables, d.method, "linear", d.points, d.seed, d.levels)
     recs = ctx.evaluate(list(pts), "sweep", 0)
     ranked = sorted((m[1] > 0, m[1], m[0], i) for i, r in enumerate(recs)
                     if (m := ctx.measure(r)) is not None)

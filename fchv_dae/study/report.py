@@ -16,7 +16,7 @@ import xarray as xr
 from fchv_dae.errors import StudyError
 from fchv_dae.study import doe
 from fchv_dae.study.spec import Study
-from fchv_dae.study.store import records_of
+from fchv_dae.study.store import metric_units, records_of
 
 
 def _points(ds: xr.Dataset) -> dict[str, dict]:
@@ -40,8 +40,7 @@ def _label(ds: xr.Dataset, name: str) -> str:
 def summary_text(ds: xr.Dataset) -> str:
     """The study in a few lines: runs by status, baseline, optimum, rounds."""
     study = Study.from_text(ds.attrs["study_toml"], "archive study_toml")
-    unit = ds[study.objective.metrics[0]].attrs["units"] if study.objective.metrics[0] in ds \
-        else "?"
+    unit = metric_units(study.objective.metrics[0])
     st = [str(s) for s in ds["status"].values]
     lines = [f"study {study.name} (kind {study.kind}): vehicle {study.vehicle}"
              + (f", controller {study.controller}" if study.controller else "")
