@@ -58,7 +58,7 @@ def summary_text(ds: xr.Dataset) -> str:
     if opt is not None:
         values = [float(v) for v in opt.split(",")]
         lines.append("optimum: " + ", ".join(
-            f"{v.path} = {x:.4g} {ds[v.path].attrs.get('units', '')}".rstrip()
+            f"{v.path} = {x:.5g} {ds[v.path].attrs.get('units', '1')}".removesuffix(" 1")
             for v, x in zip(study.variables, values, strict=True)))
         got = _measure(study, pts.get(opt))
         if got is not None:
