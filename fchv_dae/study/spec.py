@@ -40,11 +40,11 @@ from fchv_dae.errors import StudyError
 
 #: Metrics every simulation reports (``simulate(...).attrs``); besides these, names of the
 #: forms ``time_in_<mode>_s`` and ``energy_<term>_J`` are accepted.
-KNOWN_METRICS = ("h2_consumed_g", "h2_g_per_100km", "distance_km", "soc_initial",
-                 "soc_final", "delta_soc", "trace_rmse_kmh", "trace_max_error_kmh",
-                 "energy_balance_error", "n_events", "fc_nominal_power_w", "fc_max_power_w",
-                 "hcu_p_threshold_w")
-_PATTERNS = re.compile(r"^(time_in_\w+_s|energy_\w+_J|h2_corrected_g)$")
+KNOWN_METRICS = ("h2_consumed_g", "h2_g_per_100km", "h2_corrected_g", "h2_corrected_g_per_100km",
+                 "charge_sustaining", "distance_km", "soc_initial", "soc_final", "delta_soc",
+                 "trace_rmse_kmh", "trace_max_error_kmh", "energy_balance_error", "n_events",
+                 "fc_nominal_power_w", "fc_max_power_w", "hcu_p_threshold_w")
+_PATTERNS = re.compile(r"^(time_in_\w+_s|energy_[\w.]+_J)$")
 
 
 @dataclass(frozen=True)
