@@ -76,8 +76,11 @@ class ECMS(EnergyController):
     soc_tolerance = Parameter(0.05, "1", "half-width of the SOC window around the target a "
                               "run is expected to end in (choice, for the end-of-run report)",
                               bounds=(0.0, 0.5))
-    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice, as the stack's)",
-                         bounds=(1e-9, 1.0))
+    i_smooth = Parameter(1.0, "A", "width of the smooth max(i, i0) in the strategy's copy of "
+                         "the stack curve (choice: 1 A keeps the stationarity equations smooth "
+                         "for IDAS's Newton; 1e-3 A, the stack's own, made the iteration fail "
+                         "when the optimum crosses i0 = 0.29 A on UDDS; the curve then differs "
+                         "by < 5 W below 2 A)", bounds=(1e-3, 10.0))
 
     mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
 
