@@ -25,9 +25,9 @@ condition on each branch (slope ``k``: ``eta_fc/eta_b`` discharging,
     e_oc - tafel (1 + ln(i_k/i0)) - 2 r i_k = V_lhv sqrt(E^2 - 4 R P_t(i_k)) / (s k E)
 
 an implicit algebraic equation of the DAE for the stack current ``i_k`` whose
-residual falls strictly with ``i_k`` (IDAS's Newton converges from any start;
-``ln`` uses the stack's smooth ``max(i, i0)``; the square root's argument is
-kept above ``(E/20)^2``, beyond the battery's fold). The two branch optima
+residual falls strictly with ``i_k``, so it has one root (``ln`` uses a smooth
+``max(i, i0)`` of width ``i_smooth``, wide enough for IDAS's Newton; the square
+root's argument is kept above ``(E/20)^2``, beyond the battery's fold). The two branch optima
 bracket the kink ``P_motor/eta_fc`` (battery idle) and the convex minimiser is
 ``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``, then clipped to the stack's range
 and the battery's discharge limit, and capped by the interface's charge limit.
