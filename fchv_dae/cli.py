@@ -1,12 +1,24 @@
-"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``."""
+"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``.
+
+Every user error ends in one line on stderr (``error: <Type>: <message>``) and
+exit status 2; a warning is one line ``warning: <Type>: <message>``. Ctrl-C
+(SIGINT) and SIGTERM stop a command with one line and exit status 130 and 143
+(128 + the signal number), without a traceback; a stopped ``simulate`` writes
+no file (no ``--out``, no ``--plot`` and no ``.partial.nc``, which is kept only
+for a run the solver could not finish: a stopped run is a user's decision,
+not a result to inspect).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import warnings
 
 from . import __version__
-from .errors import FchvError
+from .errors import FchvError, Interrupted
 
 HEADLINE = [
     ("h2_consumed_g", "hydrogen consumed", "g", "{:.2f}"),
@@ -44,15 +56,53 @@ def _cycle(arg):
     return cycles.get(arg)
 
 
+def _check_outputs(a):
+    """Output paths checked before the simulation (a run is not lost at its end)."""
+    from .errors import OutputError
+    from .files import check_output_path
+
+    if a.out:
+        check_output_path(a.out, "--out")
+    if a.plot:
+        check_output_path(a.plot, "--plot")
+        ext = os.path.splitext(a.plot)[1].lower().lstrip(".")
+        from matplotlib.figure import Figure
+
+        kinds = Figure().canvas.get_supported_filetypes()
+        if ext not in kinds:
+            raise OutputError(f"--plot {a.plot!r}: unknown figure format {ext or '(none)'!r}; "
+                              f"end the name with one of {', '.join('.' + k for k in kinds)}")
+    if a.out and a.plot and os.path.abspath(a.out) == os.path.abspath(a.plot):
+        raise OutputError(f"--out and --plot name the same file {a.out!r}")
+
+
+def _max_bytes(a):
+    from .errors import OutputError
+
+    mb = a.max_output_mb
+    if mb is None:
+        from .simulation import MAX_OUTPUT_BYTES
+
+        return MAX_OUTPUT_BYTES
+    if not mb > 0 or mb != mb:
+        raise OutputError(f"--max-output-mb {mb:g} must be a positive number of megabytes")
+    return mb * 1e6
+
+
 def cmd_simulate(a):
     from . import simulate, vehicles
     from .core import save_netcdf
     from .errors import SimulationError
 
+    params = _parse_set(a.set)
+    _check_outputs(a)
     veh = vehicles.get(a.vehicle)
     cyc = _cycle(a.cycle)
+    print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)",
+          flush=True)
     try:
-        ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
+        ds = simulate(veh, cyc, params=params, output_step=a.step,
+                      variables=a.vars, max_output_bytes=_max_bytes(a))
     except SimulationError as exc:
         partial = getattr(exc, "partial", None)
         if a.out and partial is not None and partial.sizes.get("time", 0):
@@ -64,20 +114,27 @@ def cmd_simulate(a):
             print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
                   f"there is in {keep}", file=sys.stderr)
         raise
-    print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]
         print(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
     print("  time per mode [s]:      " + ", ".join(
         f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
-    if a.out:
-        save_netcdf(ds, a.out)
-        print(f"wrote {a.out}")
-    if a.plot:
-        from .plot import plot_simulation
+    written = []
+    try:
+        if a.out:
+            save_netcdf(ds, a.out)
+            written.append(a.out)
+            print(f"wrote {a.out}")
+        if a.plot:
+            from .plot import plot_simulation
 
-        plot_simulation(ds, a.plot)
-        print(f"wrote {a.plot}")
+            plot_simulation(ds, a.plot)
+            written.append(a.plot)
+            print(f"wrote {a.plot}")
+    except KeyboardInterrupt:
+        for path in written:  # a stopped command leaves no file behind
+            os.remove(path)
+        raise
     return 0
 
 
@@ -135,8 +192,15 @@ def cmd_study(a):
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (argparse prints the whole usage first)."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="fchv", description="fuel-cell hybrid vehicle DAE toolkit")
+    p = _Parser(prog="fchv", description="fuel-cell hybrid vehicle DAE toolkit")
     p.add_argument("--version", action="version", version=f"fchv-dae {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="simulate a vehicle over a drive cycle")
@@ -146,6 +210,12 @@ def build_parser():
     s.add_argument("--plot", help="PNG figure path")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
+    s.add_argument("--vars", metavar="NAMES",
+                   help="keep only these variables (comma-separated dataset names such as "
+                   "speed,p_fc or model paths such as stack.i), plus those the metrics need")
+    s.add_argument("--max-output-mb", type=float, metavar="MB",
+                   help="refuse a run whose results would exceed this size (default 1000 "
+                   "MB; the estimate comes from --step and --vars)")
     s.set_defaults(func=cmd_simulate)
     c = sub.add_parser("cycles", help="list the drive cycles")
     c.set_defaults(func=cmd_cycles)
@@ -177,13 +247,37 @@ def build_parser():
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {category.__name__}: {message}", file=sys.stderr)
+
+
+def _terminate(signum, frame):
+    raise Interrupted(signum, "terminated (SIGTERM)")
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    old_term = None
+    if hasattr(signal, "SIGTERM") and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        try:
+            old_term = signal.signal(signal.SIGTERM, _terminate)
+        except ValueError:  # not the main thread
+            pass
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return args.func(args)
     except FchvError as exc:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        name = "SIGTERM" if signum == getattr(signal, "SIGTERM", None) else "Ctrl-C"
+        print(f"interrupted ({name}): stopped", file=sys.stderr)
+        return 128 + int(signum)
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

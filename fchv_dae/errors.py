@@ -86,3 +86,33 @@ class CycleError(FchvError, ValueError):
 
 class StudyError(FchvError, ValueError):
     """A study file or study object is invalid."""
+
+
+class OutputError(FchvError, ValueError):
+    """An output file path (``--out``, ``--plot``) cannot be written, or the
+    output would exceed its size limit."""
+
+
+class FchvWarning(UserWarning):
+    """Base class of the warnings of fchv-dae: the run finished, but a result
+    needs a second look. Each is also recorded in the Dataset's ``warnings``
+    attribute."""
+
+
+class TraceWarning(FchvWarning):
+    """The vehicle missed the drive schedule by more than the trace tolerance."""
+
+
+class CycleWarning(FchvWarning):
+    """A drive cycle is valid but implausible for this run (e.g. it does not
+    start from rest)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal other than Ctrl-C (the CLI raises it for
+    SIGTERM); a ``KeyboardInterrupt``, so that ``except Exception`` never
+    swallows it. ``signum`` is the signal's number."""
+
+    def __init__(self, signum: int, message: str = ""):
+        super().__init__(message or f"stopped by signal {signum}")
+        self.signum = signum

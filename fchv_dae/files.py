@@ -53,3 +53,31 @@ def _fsync_dir(folder: str) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def check_output_path(path, option: str = "--out") -> None:
+    """OutputError (one line) unless ``path`` can be written as a file: it names
+    no folder, and its folder exists and is writable. Checked before a long
+    computation, so that its result is not lost at the end."""
+    from .errors import OutputError
+
+    text = os.fspath(path)
+    full = os.path.abspath(os.path.expanduser(text))
+    if not text.strip() or text.endswith(os.sep):
+        raise OutputError(f"{option} {text!r} names no file; give a file name such as "
+                          f"{os.path.join(text or '.', 'run.nc')!r}")
+    if os.path.isdir(full):
+        example = os.path.join(text, "run.png" if "plot" in option else "run.nc")
+        raise OutputError(f"{option} {text!r} is an existing folder; give a file name inside "
+                          f"it, e.g. {example!r}")
+    folder = os.path.dirname(full)
+    if not os.path.exists(folder):
+        raise OutputError(f"{option} {text!r}: the folder {folder!r} does not exist; create it "
+                          "first (mkdir -p) or choose another path")
+    if not os.path.isdir(folder):
+        raise OutputError(f"{option} {text!r}: {folder!r} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {text!r}: the folder {folder!r} is not writable; choose "
+                          "another path")
+    if os.path.exists(full) and not os.path.isfile(full):
+        raise OutputError(f"{option} {text!r} exists and is not a regular file")

@@ -10,13 +10,16 @@
 from __future__ import annotations
 
 import json
+import re
+import warnings
 
 import numpy as np
 import xarray as xr
 
 from . import __version__
 from .core import SolverOptions, cached_model
-from .errors import ParameterError
+from .core.results import bytes_per_sample, output_names
+from .errors import CycleWarning, OutputError, ParameterError, TraceWarning
 from .metrics import compute_metrics
 from .vehicles import resolve_path
 
@@ -79,8 +82,85 @@ def check_params(model, params: dict | None) -> tuple[dict[str, float], dict[str
     return out, merged
 
 
+#: Sources of the derived variable ``p_friction_brake``.
+_BRAKE_SOURCES = ("wheel_f.tau_brake", "wheel_f.w", "wheel_r.tau_brake", "wheel_r.w")
+
+#: Default limit of a simulation's Dataset [bytes] (``max_output_bytes``, CLI
+#: ``--max-output-mb``). Choice: 1 GB, a 300-hour run at 1 s with every variable
+#: (about 1.8 KB per output time); a run's peak memory is about twice its Dataset.
+MAX_OUTPUT_BYTES = 1_000_000_000
+
+#: Largest trace error [km/h] a run may end with before a :class:`TraceWarning`.
+#: Source: UNECE GTR No. 15 (WLTP) speed-trace tolerance, +-2 km/h (there within
+#: +-1 s; the run's error is taken at equal times, so this is stricter).
+TRACE_TOLERANCE_KMH = 2.0
+
+
+def _trace_check(ds, params):
+    miss = ds.attrs.get("trace_max_error_kmh")
+    if miss is None or not miss > TRACE_TOLERANCE_KMH:
+        return None
+    t_worst = float(ds.time.values[int(np.argmax(np.abs(
+        ds["body.v"].values - ds["driver.v_ref"].values)))])
+    return TraceWarning, (f"the vehicle missed the drive schedule by up to {miss:.3g} km/h "
+                          f"(at t = {t_worst:.6g} s; tolerance {TRACE_TOLERANCE_KMH:g} km/h): "
+                          "it cannot follow this cycle, compare its results with care")
+
+
+#: Checks of a finished run: ``check(ds, params) -> (WarningClass, text) or None``.
+#: Each hit is one warning line and a line of the Dataset's ``warnings``
+#: attribute. Append a check here (e.g. the final SOC against the controller's
+#: window) to have it reported the same way.
+RUN_CHECKS = [_trace_check]
+
+
+def _metric_variables(names) -> set[str]:
+    """Model variables the metrics read: the names quoted in the metrics module.
+
+    The metrics read fixed model paths (``ds["stack.h2_mass"]``); a
+    ``variables=`` selection keeps these too, so the headline metrics are the
+    same with or without it."""
+    import inspect
+
+    from . import metrics
+
+    quoted = set(re.findall(r"[\"']([A-Za-z_][\w.]*)[\"']", inspect.getsource(metrics)))
+    return quoted & set(names)
+
+
+def resolve_variables(model, variables) -> list[str] | None:
+    """Model variables to keep for a ``variables=`` selection (None: all).
+
+    Accepts dataset names (``speed``, ``p_fc``, ``p_friction_brake``) and model
+    paths (``stack.i``); raises ParameterError for an unknown name."""
+    if variables is None:
+        return None
+    if isinstance(variables, str):
+        variables = [v for v in variables.replace(",", " ").split() if v]
+    names = output_names(model)
+    keep = set()
+    for v in variables:
+        v = str(v).strip()
+        if v in FRIENDLY:
+            keep.add(FRIENDLY[v][0])
+        elif v == "p_friction_brake":
+            keep.update(_BRAKE_SOURCES)
+        elif v in names:
+            keep.add(v)
+        else:
+            import difflib
+
+            close = difflib.get_close_matches(v, list(FRIENDLY) + names, n=3)
+            raise ParameterError(f"unknown variable {v!r} in variables"
+                                 + (f"; did you mean {', '.join(close)}?" if close else
+                                    "; see `fchv inspect` for the model's variables"))
+    keep |= _metric_variables(names)
+    return [n for n in names if n in keep]
+
+
 def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.0,
-             options: SolverOptions | None = None) -> xr.Dataset:
+             options: SolverOptions | None = None, variables=None,
+             max_output_bytes: float | None = MAX_OUTPUT_BYTES) -> xr.Dataset:
     """Simulate ``vehicle`` over drive ``cycle``; returns an xarray.Dataset.
 
     Parameters
@@ -93,6 +173,25 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         Parameter values by dotted path, e.g. ``{"stack.n_cells": 110}``.
     output_step : float
         Output sampling [s].
+    variables : list of str, optional
+        Keep only these variables (dataset names such as ``"speed"``, ``"p_fc"`` or
+        model paths such as ``"stack.i"``), plus those the metrics need; the
+        metrics are the same. Default: every variable.
+    max_output_bytes : float or None
+        Refuse (OutputError, before running) a run whose Dataset would be larger,
+        estimated from the number of output times and variables; None: no limit.
+        Default :data:`MAX_OUTPUT_BYTES`.
+
+    Warnings
+    --------
+    CycleWarning
+        The cycle does not start at the vehicle's initial speed.
+    TraceWarning
+        The vehicle missed the schedule by more than :data:`TRACE_TOLERANCE_KMH`.
+    Each warning is also a line of ``ds.attrs["warnings"]``.
+
+    Ctrl-C (SIGINT) and SIGTERM stop the run between two solver calls; the
+    exception is ``KeyboardInterrupt`` (or what the signal's handler raises).
     """
     from . import cycles as _cycles
 
@@ -103,22 +202,47 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
                              "seconds")
     model = cached_model(vehicle, options or VEHICLE_OPTIONS)
     p, pv = check_params(model, params)
+    keep = resolve_variables(model, variables)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
+    n_out = int(np.floor((t1 - t0) / output_step + 1e-9)) + 2
+    size = n_out * (bytes_per_sample(model, keep) + 8 * (len(FRIENDLY) + 1))
+    if max_output_bytes is not None and size > max_output_bytes:
+        raise OutputError(f"output_step = {output_step:g} s gives {n_out} output times over "
+                          f"the {t1 - t0:g} s cycle, about {size / 1e6:.0f} MB of results, "
+                          f"above the limit of {max_output_bytes / 1e6:.0f} MB; use a larger "
+                          "step, keep fewer variables, or raise the limit (max_output_bytes, "
+                          "CLI --max-output-mb)")
+    run_warnings = []
+    text = _cycles.start_warning(cycle, pv.get("body.v0", 0.0))
+    if text:
+        run_warnings.append((CycleWarning, text))
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
     ds = model.simulate(t, params=p, inputs={"driver.v_ref": (cycle.time, cycle.speed),
-                                             "body.grade": (cycle.time, cycle.grade)})
+                                             "body.grade": (cycle.time, cycle.grade)},
+                        variables=keep)
     extra = {}
     for name, (src, long) in FRIENDLY.items():
-        extra[name] = ds[src].copy()
-        extra[name].attrs["long_name"] = long
-    extra["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
-        ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
-    extra["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
+        if src in ds:
+            # a second name of the same values: no copy of the data
+            extra[name] = ds[src].copy(deep=False)
+            extra[name].attrs["long_name"] = long
+    if all(n in ds for n in _BRAKE_SOURCES):
+        extra["p_friction_brake"] = ds["wheel_f.tau_brake"] * ds["wheel_f.w"] + \
+            ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
+        extra["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
     ds = ds.assign(extra)  # one merge: item-by-item assignment re-merges every time
     metrics = compute_metrics(ds, pv)
     ds.attrs.update(metrics)
+    for check in RUN_CHECKS:
+        hit = check(ds, pv)
+        if hit:
+            run_warnings.append(hit)
+    ds.attrs["warnings"] = "\n".join(f"{cls.__name__}: {msg}" for cls, msg in run_warnings)
+    ds.attrs["trace_tolerance_kmh"] = TRACE_TOLERANCE_KMH
+    for cls, msg in run_warnings:
+        warnings.warn(msg, cls, stacklevel=2)
     ds.attrs.update({
         "cycle": cycle.name,
         "cycle_source": cycle.source,

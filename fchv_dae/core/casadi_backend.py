@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ParameterError, SimulationError, TerminalEventError
+from . import interrupts
 from .flatten import FlatSystem, der_symbol
 from .sym2casadi import SympyToCasadi
 from .symbols import time as TIME
@@ -317,12 +318,17 @@ class CompiledModel:
             return zz
         par = np.concatenate([x, p, d, u, du, [t]])
         try:
-            return np.array(self._init_newton(zz, par)).ravel()
-        except RuntimeError:
-            pass
-        try:
-            return np.array(self._init_kinsol(zz, par)).ravel()
+            out = np.array(self._init_newton(zz, par)).ravel()
+            interrupts.check()
+            return out
         except RuntimeError as exc:
+            interrupts.check_failure(exc)
+        try:
+            out = np.array(self._init_kinsol(zz, par)).ravel()
+            interrupts.check()
+            return out
+        except RuntimeError as exc:
+            interrupts.check_failure(exc)
             self._raise(f"consistent initialisation failed at t = {t:.6g} s ({exc})",
                         t, d, x, zz, p, u, du)
 
@@ -352,12 +358,14 @@ class CompiledModel:
         try:
             r = self.integrator(x0=x, z0=zz, p=P)
         except RuntimeError as exc:
+            interrupts.check_failure(exc)
             if "IDACalcIC" not in str(exc):
                 raise
             if self._integrator_noic is None:
                 self._integrator_noic = ca.integrator("dae_noic", "idas", self._dae, 0.0, 1.0,
                                                       dict(self._iopts, calc_ic=False))
             r = self._integrator_noic(x0=x, z0=zz, p=P)
+        interrupts.check()
         return np.array(r["xf"]).ravel(), (np.array(r["zf"]).ravel() if self.z_names
                                             else zz)
 
@@ -370,6 +378,7 @@ class CompiledModel:
             self._grid_integrators[k] = integ
         P = np.concatenate([p, d, u0, du, [t0, h]])
         r = integ(x0=x, z0=zz, p=P)
+        interrupts.check()
         X = np.array(r["xf"]).reshape(len(x), k)
         Z = np.array(r["zf"]).reshape(len(zz), k) if self.z_names else np.zeros((0, k))
         return X, Z
@@ -401,8 +410,13 @@ class CompiledModel:
 
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
-                 attrs: dict | None = None):
+                 attrs: dict | None = None, variables=None):
         """Integrate over the output times ``t`` and return an xarray.Dataset.
+
+        SIGINT and SIGTERM are delivered between solver calls, never inside one
+        (:mod:`fchv_dae.core.interrupts`): an interrupt stops the run with the
+        previous handler's exception (``KeyboardInterrupt``) and is never taken
+        for a failed step.
 
         Parameters
         ----------
@@ -412,7 +426,13 @@ class CompiledModel:
             Parameter values by full name (``{"r.R": 50.0}``).
         inputs : dict, optional
             Time tables by input name: ``{"driver.v_ref": (times, values)}``.
+        variables : list of str, optional
+            Model variables to keep in the Dataset (default: all).
         """
+        with interrupts.deferred():
+            return self._simulate(t, params, inputs, attrs, variables)
+
+    def _simulate(self, t, params, inputs, attrs, variables=None):
         from .results import make_dataset
 
         o = self.options
@@ -443,18 +463,22 @@ class CompiledModel:
         d = np.array([self.flat.discretes[n] for n in self.d_names], dtype=float)
         x = np.array(self.start_fun(p)).ravel()
         u, du = input_on(edges[0], edges[1])
+        self._check_start(x, p, d, u, du, t0, params)
         zz = self._solve_alg(self.guess.copy(), x, p, d, u, du, t0)
         log: list[dict] = []
         x, zz, d = self._cascade(t0, x, zz, p, d, u, du, log, initial=True)
 
-        rec_t, rec = [], []
+        rec_t = []
         n_events = 0
         n_out = len(tout)
         j = 1  # next output time to record
+        # the solver's state at each output time, one column per time: 8 bytes per
+        # number (a list of small arrays cost ~1 KB per time in object overhead)
+        rec = np.empty((len(x) + len(zz) + len(d) + 2 * nu, n_out))
 
         def record(tt, x, zz, d, u, du):
+            rec[:, len(rec_t)] = np.concatenate([x, zz, d, u, du])
             rec_t.append(tt)
-            rec.append((x.copy(), zz.copy(), d.copy(), u.copy(), du.copy()))
 
         def handle(cand, g0, xa, zza, x1, zz1, d, u_at, du, ta, h, en):
             nonlocal n_events
@@ -503,7 +527,8 @@ class CompiledModel:
                     if k >= 2:
                         try:
                             X, Z = self._integrate_grid(x, zz, p, d, uc, du, tc, k * dt, k)
-                        except RuntimeError:
+                        except RuntimeError as exc:
+                            interrupts.check_failure(exc)  # an interrupt is no failed step
                             k = 0  # retry this stretch one output step at a time
                     if k >= 2:
                         ts = tout[j:j + k]
@@ -532,6 +557,7 @@ class CompiledModel:
                             x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
                             break
                         except RuntimeError as exc:
+                            interrupts.check_failure(exc)  # an interrupt is no failed step
                             # a shorter step lets the guards see a mode switch that
                             # lies before the point where the old mode's equations
                             # lose their solution
@@ -557,9 +583,39 @@ class CompiledModel:
                     j += 1
                 g_end = g_known
         except SimulationError as err:
-            err.partial = make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
+            err.partial = make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
+                                        attrs or {}, variables)
             raise
-        return make_dataset(self, np.array(rec_t), rec, p, log, o, attrs or {})
+        return make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
+                            attrs or {}, variables)
+
+    def _check_start(self, x, p, d, u, du, t0, params):
+        """ParameterError when the initial values already sit on or past a terminal
+        event (e.g. a battery that starts empty), before the initial Newton solve
+        runs into the model's singularities. Checks the terminal guards that
+        depend on states, parameters, inputs and time only (not on the implicit
+        unknowns, which are not solved yet)."""
+        term = [k for k, tm in enumerate(self.terminal) if tm]
+        if not term:
+            return
+        dz = np.array(self.guard_fun.sparsity_jac(1, 0)).astype(bool) if self.z_names \
+            else np.zeros((self._n_guards, 0), dtype=bool)
+        g = np.array(self.guard_fun(x, self.guess, p, d, u, du, t0)).ravel()
+        for k in term:
+            if dz[k].any() or not self.event_dir[k] * g[k] >= 0:
+                continue
+            # parameters the guard depends on, directly or through the start values
+            jx = np.array(self.guard_fun.sparsity_jac(0, 0)).astype(bool)[k]
+            jp = np.array(self.guard_fun.sparsity_jac(2, 0)).astype(bool)[k]
+            js = np.array(self.start_fun.sparsity_jac(0, 0)).astype(bool)
+            dep = jp | js[jx].any(axis=0)
+            names = [n for n, on in zip(self.p_names, dep, strict=True) if on]
+            user = [n for n in names if n in (params or {})] or names
+            ev = self.flat.events[k]
+            raise ParameterError(
+                f"initial values: terminal event {ev.name!r} holds already at t = {t0:g} s "
+                f"(guard {sp.sstr(ev.guard)} = {g[k]:.6g}; {self.terminal[k]}); check "
+                + ", ".join(f"{n} = {float(p[self.p_names.index(n)]):g}" for n in user))
 
     # ---------------------------------------------------------------- events
     def _guards_en(self, x, zz, p, d, u, du, t):

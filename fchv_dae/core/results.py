@@ -23,36 +23,68 @@ def _cf_units(unit: str) -> str:
     return "1" if unit in ("", "1", "-") else unit
 
 
-def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
-    """Assemble the Dataset of a simulation (used by the CasADi backend)."""
+#: Output times evaluated per call of the mapped output function: bounds the
+#: temporary memory of :func:`make_dataset` (inputs and outputs of one call,
+#: ~2 KB per time for a vehicle) whatever the number of output times.
+OUTPUT_CHUNK = 2048
+
+
+def output_names(model) -> list[str]:
+    """Every variable a simulation of ``model`` can return: continuous outputs
+    (states, algebraics, aliases), discrete variables, inputs."""
+    return list(model.out_names) + list(model.d_names) + list(model.u_names)
+
+
+def bytes_per_sample(model, variables=None) -> int:
+    """Memory of one output time in the Dataset [bytes]: 8 per float variable,
+    4 per discrete (int32), 8 for the time itself (``variables``: the kept names,
+    default all)."""
+    keep = None if variables is None else set(variables)
+    n_float = sum(1 for n in list(model.out_names) + list(model.u_names)
+                  if keep is None or n in keep)
+    n_int = sum(1 for n in model.d_names if keep is None or n in keep)
+    return 8 * n_float + 4 * n_int + 8
+
+
+def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> xr.Dataset:
+    """Assemble the Dataset of a simulation (used by the CasADi backend).
+
+    ``rec`` holds the solver's values at each output time, one column per time:
+    rows states, implicit unknowns, discretes, inputs, input slopes. Only the
+    ``variables`` named are kept (default: all; names as in :func:`output_names`).
+    """
     flat = model.flat
     n = len(times)
+    keep = None if variables is None else set(variables)
     coords = {"time": ("time", np.asarray(times, dtype=float),
                        {"units": "s", "long_name": "simulation time",
                         "standard_name": "time"})}
     data = {}
-    if n:
-        X = np.array([r[0] for r in rec]).T
-        ZZ = np.array([r[1] for r in rec]).T
-        D = np.array([r[2] for r in rec]).T
-        U = np.array([r[3] for r in rec]).T
-        DU = np.array([r[4] for r in rec]).T
-        P = np.repeat(p.reshape(-1, 1), n, axis=1)
-        T = np.asarray(times, dtype=float).reshape(1, -1)
-        f = model.out_fun.map(n)
-        out = np.array(f(X, ZZ, P, D.reshape(len(model.d_names), n),
-                         U.reshape(len(model.u_names), n), DU.reshape(len(model.u_names), n),
-                         T))
-    else:
-        out = np.zeros((len(model.out_names), 0))
-        D = np.zeros((len(model.d_names), 0))
-        U = np.zeros((len(model.u_names), 0))
-    for k, name in enumerate(model.out_names):
+    nx, nz, nd, nu = (len(model.x_names), len(model.z_names), len(model.d_names),
+                      len(model.u_names))
+    rec = np.asarray(rec, dtype=float).reshape(nx + nz + nd + 2 * nu, n)
+    X, ZZ, D = rec[:nx], rec[nx:nx + nz], rec[nx + nz:nx + nz + nd]
+    U, DU = rec[nx + nz + nd:nx + nz + nd + nu], rec[nx + nz + nd + nu:]
+    T = np.asarray(times, dtype=float).reshape(1, -1)
+    rows = [k for k, name in enumerate(model.out_names) if keep is None or name in keep]
+    out = np.empty((len(rows), n))
+    mapped = {}
+    for a in range(0, n, OUTPUT_CHUNK):
+        b = min(n, a + OUTPUT_CHUNK)
+        if b - a not in mapped:
+            # the parameters (input 2) are the same at every time: not repeated
+            mapped[b - a] = model.out_fun.map("outputs_map", "serial", b - a, [2], [])
+        r = np.array(mapped[b - a](X[:, a:b], ZZ[:, a:b], p, D[:, a:b], U[:, a:b],
+                                   DU[:, a:b], T[:, a:b]))
+        out[:, a:b] = r[rows] if len(rows) < r.shape[0] else r
+    for k, name in zip(range(len(rows)), (model.out_names[i] for i in rows), strict=True):
         info = flat.info[name]
         data[name] = ("time", out[k], {"units": _cf_units(info.unit),
                                        "long_name": info.description or name,
                                        "kind": info.kind})
     for k, name in enumerate(model.d_names):
+        if keep is not None and name not in keep:
+            continue
         info = flat.info[name]
         a = {"long_name": info.description or name, "kind": "discrete"}
         if info.labels:
@@ -61,9 +93,12 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
             a["flag_meanings"] = " ".join(str(info.labels[k2]).replace(" ", "_") for k2 in keys)
         data[name] = ("time", np.round(D[k]).astype(np.int32), a)
     for k, name in enumerate(model.u_names):
+        if keep is not None and name not in keep:
+            continue
         info = flat.info[name]
-        data[name] = ("time", U[k], {"units": _cf_units(info.unit),
-                                     "long_name": info.description or name, "kind": "input"})
+        data[name] = ("time", U[k].copy(), {"units": _cf_units(info.unit),
+                                            "long_name": info.description or name,
+                                            "kind": "input"})
     ne = len(log)
     data["event_time"] = ("event", np.array([e["time"] for e in log], dtype=float),
                           {"units": "s", "long_name": "event time"})

@@ -21,7 +21,14 @@ Examples
 
 from __future__ import annotations
 
-from fchv_dae.cycles.drivecycle import MAX_ABS_ACCELERATION, MAX_ABS_GRADE, DriveCycle
+from fchv_dae.cycles.drivecycle import (
+    MAX_ABS_ACCELERATION,
+    MAX_ABS_GRADE,
+    MAX_SPEED,
+    MAX_START_SPEED,
+    DriveCycle,
+    start_warning,
+)
 from fchv_dae.cycles.files import SPEED_UNITS, from_csv
 from fchv_dae.cycles.nedc import (
     ECE15_BREAKPOINTS,
@@ -39,6 +46,8 @@ __all__ = [
     "EUDC_BREAKPOINTS",
     "MAX_ABS_ACCELERATION",
     "MAX_ABS_GRADE",
+    "MAX_SPEED",
+    "MAX_START_SPEED",
     "SPEED_UNITS",
     "ece15",
     "eudc",
@@ -47,5 +56,6 @@ __all__ = [
     "get",
     "names",
     "nedc",
+    "start_warning",
     "summary_table",
 ]

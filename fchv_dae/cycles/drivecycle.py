@@ -20,12 +20,22 @@ from fchv_dae.errors import CycleError
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import xarray as xr
 
-__all__ = ["DriveCycle", "MAX_ABS_ACCELERATION", "MAX_ABS_GRADE"]
+__all__ = ["DriveCycle", "MAX_ABS_ACCELERATION", "MAX_ABS_GRADE", "MAX_SPEED",
+           "MAX_START_SPEED", "start_warning"]
 
 #: Largest plausible |dv/dt| between two points [m/s^2]; a car brakes at about 10 m/s^2.
 MAX_ABS_ACCELERATION = 10.0
 #: Largest accepted |grade| [-] (rise over run); 0.5 is a 50 % slope.
 MAX_ABS_GRADE = 0.5
+#: Largest accepted speed [m/s] (200 km/h). Choice: the fastest regulatory cycle
+#: peaks at 131.3 km/h (WLTC class 3b), the CADC motorway part at 150 km/h; a table
+#: above 200 km/h is almost surely in the wrong unit (WLTC in km/h read as m/s
+#: peaks at 473 km/h, read as mph at 211 km/h).
+MAX_SPEED = 200.0 / 3.6
+#: Largest start speed [m/s] (5 km/h) that a simulation accepts without a
+#: :class:`~fchv_dae.errors.CycleWarning` when the vehicle starts at rest.
+#: Choice: every regulatory cycle starts at 0; 5 km/h allows a rounded table.
+MAX_START_SPEED = 5.0 / 3.6
 
 #: Formats the location of point ``i`` for error messages.
 Locator = Callable[[int], str]
@@ -76,7 +86,7 @@ def validate_table(
     ------
     CycleError
         Fewer than two points, lengths differ, a non-finite value, time not
-        strictly increasing, negative speed, |acceleration| above
+        strictly increasing, negative speed, speed above ``MAX_SPEED``, |acceleration| above
         ``MAX_ABS_ACCELERATION`` or |grade| above ``MAX_ABS_GRADE``.
 
     Examples
@@ -157,6 +167,15 @@ def validate_table(
             f"{prefix}: absurd acceleration {accel[i]:.3g} m/s^2 between {loc(i)} "
             f"and {loc(i + 1)} (|dv/dt| must be <= {MAX_ABS_ACCELERATION:g} m/s^2); "
             f"check the speed unit (m/s, km/h or mph) and the time column"
+        )
+
+    bad = np.flatnonzero(speed > MAX_SPEED)
+    if bad.size:
+        i = int(bad[0])
+        raise CycleError(
+            f"{prefix}: speed {speed[i]:g} m/s ({speed[i] * 3.6:.0f} km/h) at {loc(i)} is "
+            f"above {MAX_SPEED * 3.6:.0f} km/h, no road cycle goes that fast; check the "
+            f"speed unit (a km/h table read as m/s or mph is 3.6 or 1.6 times too fast)"
         )
 
 
@@ -398,3 +417,25 @@ def _interp(t: ArrayLike, xp: np.ndarray, fp: np.ndarray) -> float | np.ndarray:
     if t_arr.ndim == 0:
         return float(values)
     return values
+
+
+def start_warning(cycle: DriveCycle, v_start: float = 0.0) -> str | None:
+    """Text of the :class:`~fchv_dae.errors.CycleWarning` for a cycle whose first
+    speed is more than ``MAX_START_SPEED`` away from the vehicle's start speed
+    ``v_start`` [m/s], else None. The vehicle then has to catch up with the
+    schedule, and the first seconds of the run are a launch, not the cycle.
+
+    Examples
+    --------
+    >>> start_warning(DriveCycle("c", [0, 10], [0, 5], [0, 0])) is None
+    True
+    >>> start_warning(DriveCycle("fast", [0, 10], [13.9, 13.9], [0, 0]))[:40]
+    "drive cycle 'fast' starts at 50.0 km/h b"
+    """
+    gap = float(cycle.speed[0]) - v_start
+    if abs(gap) <= MAX_START_SPEED:
+        return None
+    return (f"drive cycle {cycle.name!r} starts at {cycle.speed[0] * 3.6:.1f} km/h but the "
+            f"vehicle starts at {v_start * 3.6:.1f} km/h (limit {MAX_START_SPEED * 3.6:.0f} "
+            f"km/h apart): the first seconds are a launch, not the cycle; prepend a "
+            f"start from rest or set the vehicle's initial speed")

@@ -1,0 +1,130 @@
+"""Ctrl-C and SIGTERM stop a simulation: never taken for a failed step, never a
+changed result, one line, exit 130/143, no file."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fchv_dae as fd
+from fchv_dae.core import compile_model, interrupts
+from tests.core.test_retry import PowerLoad
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _fold_circuit():
+    from fchv_dae.components.electrical import ConstantVoltage, Ground, Resistor
+    from fchv_dae.core import System
+
+    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=PowerLoad(),
+               gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.load.p)
+    s.connect(s.load.n, s.src.n, s.gnd.p)
+    s.load.set_table("p_ref", [0.0, 1.0], [1.0, 31.0])
+    return s
+
+
+INTERRUPT_TEXT = ("Error in Function::call for 'dae' [IdasInterface]: res failed: "
+                  "KeyboardInterrupt; IDASolve returned \"IDA_RES_FAIL\"")
+
+
+@pytest.mark.parametrize("grid", [False, True])
+def test_retry_path_reraises_an_interrupt(monkeypatch, grid):
+    """A solver failure that an interrupt caused is not retried at half step
+    (or one output step at a time): the run stops with KeyboardInterrupt."""
+    m = compile_model(_fold_circuit())
+    name = "_integrate_grid" if grid else "_integrate"
+    real = getattr(m, name)
+    calls = []
+
+    def interrupted_once(*args):
+        calls.append(args)
+        if len(calls) == 1:
+            raise RuntimeError(INTERRUPT_TEXT)
+        return real(*args)
+
+    monkeypatch.setattr(m, name, interrupted_once)
+    t = np.linspace(0.0, 1.0, 11) if grid else np.array([0.0, 1.0])
+    with pytest.raises(KeyboardInterrupt):
+        m.simulate(t)
+    assert len(calls) == 1  # no retry
+
+
+def test_signal_during_a_solver_call_is_delivered_after_it(monkeypatch):
+    """SIGINT while IDAS runs: the call finishes undisturbed, then the run stops."""
+    from tests.core.conftest import hysteresis_circuit
+
+    m = compile_model(hysteresis_circuit())
+    t = np.array([0.0, 0.5])
+    expected = m.simulate(t)
+    real = m.integrator
+    seen = []
+
+    def with_signal(**kw):
+        if not seen:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives "inside" the IDAS call
+        out = real(**kw)
+        seen.append(interrupts.pending())
+        return out
+
+    monkeypatch.setattr(m, "integrator", with_signal)
+    with pytest.raises(KeyboardInterrupt):
+        m.simulate(t)
+    assert seen == [True]  # deferred over the call, delivered right after it
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    again = m.simulate(t)  # the model is still usable, the numbers unchanged
+    assert again["c.v"].values.tolist() == expected["c.v"].values.tolist()
+
+
+def test_failure_with_pending_signal_is_an_interrupt():
+    with interrupts.deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            interrupts.check_failure(RuntimeError('IDASolve returned "IDA_LSETUP_FAIL"'))
+
+
+def _long_cycle(tmp_path):
+    c = fd.cycles.get("WLTC3b")
+    reps = 5
+    t = np.concatenate([c.time[:-1] + k * c.time[-1] for k in range(reps)] + [[reps * c.time[-1]]])
+    v = np.concatenate([c.speed[:-1]] * reps + [[c.speed[-1]]])
+    path = tmp_path / "long.csv"
+    np.savetxt(path, np.c_[t, v], delimiter=",", header="time_s,speed_mps", comments="",
+               fmt="%.6g")
+    return path
+
+
+def _run_and_signal(tmp_path, cycle, sig, delay):
+    out = tmp_path / f"run_{sig}_{delay}.nc"
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "fchv_dae.cli", "simulate", "--cycle",
+                             str(cycle), "--out", str(out)], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the first line is printed when the simulation starts (after imports)
+    first = proc.stdout.readline()
+    assert "long" in first, first
+    time.sleep(delay)
+    proc.send_signal(sig)
+    rest, err = proc.communicate(timeout=120)
+    return proc.returncode, first + rest, err, out
+
+
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.7),
+                                        (signal.SIGINT, 2.0), (signal.SIGINT, 4.0),
+                                        (signal.SIGTERM, 1.5)])
+def test_cli_stops_on_signal(tmp_path, sig, delay):
+    cycle = _long_cycle(tmp_path)
+    rc, out, err, path = _run_and_signal(tmp_path, cycle, sig, delay)
+    lines = [ln for ln in err.splitlines() if "linesearch" not in ln]  # IDACalcIC's notes
+    assert rc == 128 + sig, (rc, out, err)
+    assert lines == [f"interrupted ({'Ctrl-C' if sig == signal.SIGINT else 'SIGTERM'}): "
+                     "stopped"], err
+    assert "Traceback" not in err and "hydrogen consumed" not in out
+    assert list(tmp_path.glob("*.nc")) == [] and not path.exists()
