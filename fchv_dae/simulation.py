@@ -216,6 +216,7 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     text = _cycles.start_warning(cycle, pv.get("body.v0", 0.0))
     if text:
         run_warnings.append((CycleWarning, text))
+        warnings.warn(text, CycleWarning, stacklevel=2)  # now: the run may fail
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
@@ -242,7 +243,8 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     ds.attrs["warnings"] = "\n".join(f"{cls.__name__}: {msg}" for cls, msg in run_warnings)
     ds.attrs["trace_tolerance_kmh"] = TRACE_TOLERANCE_KMH
     for cls, msg in run_warnings:
-        warnings.warn(msg, cls, stacklevel=2)
+        if cls is not CycleWarning:
+            warnings.warn(msg, cls, stacklevel=2)
     ds.attrs.update({
         "cycle": cycle.name,
         "cycle_source": cycle.source,

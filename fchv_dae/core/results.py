@@ -24,9 +24,11 @@ def _cf_units(unit: str) -> str:
 
 
 #: Output times evaluated per call of the mapped output function: bounds the
-#: temporary memory of :func:`make_dataset` (inputs and outputs of one call,
-#: ~2 KB per time for a vehicle) whatever the number of output times.
-OUTPUT_CHUNK = 2048
+#: temporary memory of :func:`make_dataset` whatever the number of output times.
+#: CasADi's conversion of a call's inputs and outputs costs ~32 bytes per number
+#: (~6 KB per time for the vehicle's 183 outputs); 256 times keep that near 1.5 MB
+#: and are also the fastest (23,601 NEDC times: 0.30 s at 256, 0.50 s at 2048).
+OUTPUT_CHUNK = 256
 
 
 def output_names(model) -> list[str]:
