@@ -255,6 +255,27 @@ def _terminate(signum, frame):
     raise Interrupted(signum, "terminated (SIGTERM)")
 
 
+def _interrupt_in(exc):
+    """The KeyboardInterrupt behind ``exc``, if a library turned one into another
+    exception (CasADi: a RuntimeError naming it; a SystemError with it set)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        if "KeyboardInterrupt" in str(exc):
+            return KeyboardInterrupt(str(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _stopped(exc) -> int:
+    signum = getattr(exc, "signum", signal.SIGINT)
+    name = "SIGTERM" if signum == getattr(signal, "SIGTERM", None) else "Ctrl-C"
+    print(f"interrupted ({name}): stopped", file=sys.stderr)
+    return 128 + int(signum)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     old_term = None
@@ -271,10 +292,12 @@ def main(argv=None) -> int:
         print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        name = "SIGTERM" if signum == getattr(signal, "SIGTERM", None) else "Ctrl-C"
-        print(f"interrupted ({name}): stopped", file=sys.stderr)
-        return 128 + int(signum)
+        return _stopped(exc)
+    except Exception as exc:
+        stop = _interrupt_in(exc)
+        if stop is None:
+            raise  # a bug: its traceback is wanted
+        return _stopped(stop)
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)

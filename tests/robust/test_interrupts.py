@@ -128,3 +128,34 @@ def test_cli_stops_on_signal(tmp_path, sig, delay):
                      "stopped"], err
     assert "Traceback" not in err and "hydrogen consumed" not in out
     assert list(tmp_path.glob("*.nc")) == [] and not path.exists()
+
+
+@pytest.mark.parametrize("exc", [RuntimeError("Error in Function::call for 'dae': res failed: "
+                                              "KeyboardInterrupt"),
+                                 SystemError("<function DM.__array__> returned a result with "
+                                             "an exception set")])
+def test_cli_recognises_an_interrupt_a_library_wrapped(monkeypatch, capsys, exc):
+    from fchv_dae import cli
+
+    def wrapped(*a, **k):
+        if isinstance(exc, SystemError):
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt:
+                raise exc  # noqa: B904 - its context is the interrupt, as in CasADi
+        raise exc
+
+    monkeypatch.setattr(fd, "simulate", wrapped)
+    assert cli.main(["simulate", "--cycle", "ECE15"]) == 130
+    assert capsys.readouterr().err == "interrupted (Ctrl-C): stopped\n"
+
+
+def test_cli_keeps_the_traceback_of_a_bug(monkeypatch):
+    from fchv_dae import cli
+
+    def bug(*a, **k):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(fd, "simulate", bug)
+    with pytest.raises(ZeroDivisionError):
+        cli.main(["simulate", "--cycle", "ECE15"])
