@@ -6,8 +6,15 @@ hybrid DAE that CasADi/IDAS integrates with located mode events.
 
 __version__ = "0.1.0"
 
-from . import cycles, errors, vehicles  # noqa: E402
-from .inspect import inspect_model as inspect  # noqa: E402
-from .simulation import simulate  # noqa: E402
+try:
+    from . import cycles, errors, vehicles
+    from .inspect import inspect_model as inspect
+    from .simulation import simulate
+except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no traceback
+    from .cli import startup_interrupted
+
+    if startup_interrupted(_exc):
+        raise SystemExit(130) from None
+    raise
 
 __all__ = ["__version__", "cycles", "errors", "inspect", "simulate", "vehicles"]

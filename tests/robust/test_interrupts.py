@@ -107,16 +107,23 @@ def _run_and_signal(tmp_path, cycle, sig, delay):
     proc = subprocess.Popen([sys.executable, "-m", "fchv_dae.cli", "simulate", "--cycle",
                              str(cycle), "--out", str(out)], cwd=tmp_path, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # the first line is printed when the simulation starts (after imports)
-    first = proc.stdout.readline()
-    assert "long" in first, first
-    time.sleep(delay)
+    if delay is None:
+        # while the package is imported (it takes seconds; Python's own start, the
+        # first ~50 ms, is left alone)
+        time.sleep(0.5)
+        first = ""
+    else:
+        # the first line is printed when the simulation starts (after imports)
+        first = proc.stdout.readline()
+        assert "long" in first, first
+        time.sleep(delay)
     proc.send_signal(sig)
     rest, err = proc.communicate(timeout=120)
     return proc.returncode, first + rest, err, out
 
 
-@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.7),
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, None), (signal.SIGINT, 0.0),
+                                        (signal.SIGINT, 0.7),
                                         (signal.SIGINT, 2.0), (signal.SIGINT, 4.0),
                                         (signal.SIGTERM, 1.5)])
 def test_cli_stops_on_signal(tmp_path, sig, delay):
