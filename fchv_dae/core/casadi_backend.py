@@ -12,7 +12,9 @@ uniform, one IDAS call returns up to ``SolverOptions.chunk`` of them (an
 integrator with an output grid, one per chunk length), and the guards are
 evaluated at every returned point in one mapped call; elsewhere one call
 reaches the next output time or segment end. A failed call is retried at half
-length before the run fails.
+length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
+caused is not retried, and interrupts are delivered between solver calls only
+(:mod:`fchv_dae.core.interrupts`).
 
 Events: after each step every enabled guard is checked for a sign change
 in its direction. CasADi's integrator has no robust event location for IDAS
@@ -429,6 +431,14 @@ class CompiledModel:
         variables : list of str, optional
             Model variables to keep in the Dataset (default: all).
         """
+        if variables is not None:
+            from .results import output_names
+
+            variables = list(variables)
+            unknown = sorted(set(variables) - set(output_names(self)))
+            if unknown:
+                raise ParameterError(f"unknown variable(s) {unknown} in variables; the model's "
+                                     f"variables are its states, algebraics, discretes, inputs")
         with interrupts.deferred():
             return self._simulate(t, params, inputs, attrs, variables)
 

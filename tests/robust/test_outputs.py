@@ -100,3 +100,17 @@ def test_partial_result_keeps_the_chosen_variables(veh):
     part = info.value.partial
     assert "stack.p_elec" in part and "motor.tau" not in part
     assert 0 < part.sizes["time"] < 196
+
+
+def test_core_variables_selection():
+    from fchv_dae.core import compile_model
+    from tests.core.conftest import rc_circuit
+
+    m = compile_model(rc_circuit())
+    t = np.linspace(0.0, 0.1, 11)
+    full = m.simulate(t)
+    ds = m.simulate(t, variables=["c.v"])
+    assert [n for n in ds.data_vars if not n.startswith("event_")] == ["c.v"]
+    np.testing.assert_array_equal(ds["c.v"].values, full["c.v"].values)
+    with pytest.raises(ParameterError, match="unknown variable"):
+        m.simulate(t, variables=["c.vv"])
