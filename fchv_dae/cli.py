@@ -106,13 +106,13 @@ def cmd_simulate(a):
     except SimulationError as exc:
         partial = getattr(exc, "partial", None)
         if a.out and partial is not None and partial.sizes.get("time", 0):
-            import os
-
             root, ext = os.path.splitext(a.out)
             keep = f"{root}.partial{ext or '.nc'}"
             save_netcdf(partial, keep)
-            print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
-                  f"there is in {keep}", file=sys.stderr)
+            # one line: the error, then where its partial result is
+            exc.args = (f"{exc.args[0] if exc.args else exc}; the simulation stopped at "
+                        f"t = {exc.time:.6g} s, what was computed up to there is in "
+                        f"{keep}", *exc.args[1:])
         raise
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]

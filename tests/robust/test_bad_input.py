@@ -84,6 +84,8 @@ CASES = [
                  id="soc0-zero"),
     pytest.param(["--set", "battery.soc0=0.005"], E, "ParameterError", "terminal event",
                  id="soc0-below-soc_min"),
+    pytest.param(["--set", "battery.soc0=0.0105"], E, "TerminalEventError", "battery empty",
+                 id="soc0-just-above-soc_min"),
     pytest.param(["--set", "battery.soc_min=1.0"], E, "ParameterError", "battery.soc_min = 1",
                  id="soc_min-at-bound"),
     pytest.param(["--set", "battery.soc0=-0.1"], E, "ParameterError", "battery.soc0",
@@ -174,7 +176,9 @@ def test_bad_input(tmp_path, monkeypatch, capfd, args, kind, name, needle):
         assert rc == 2, captured
         assert len(lines) == 1, lines
         assert lines[0].startswith("error: ") and name in lines[0] and needle in lines[0], lines
-        assert {p.name for p in tmp_path.rglob("*")} == before  # nothing written
+        new = {p.name for p in tmp_path.rglob("*")} - before
+        # nothing written; a run the solver could not finish keeps its part aside
+        assert new == ({"result.partial.nc"} if name == "TerminalEventError" else set()), new
     else:
         assert rc == 0, captured
         assert lines and all(re.match(r"warning: \w+Warning: ", ln) for ln in lines), lines
