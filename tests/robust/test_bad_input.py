@@ -37,6 +37,9 @@ CYCLE_FILES = {
     # an urban cycle in km/h under an m/s label stays below 200 km/h (180): the
     # vehicle cannot follow it, and says so
     "ece_kmh_as_mps.csv": lambda: _csv("time_s,speed_mps", *_ece_kmh()),
+    # HWFET in km/h labelled mph peaks at 155 km/h: below the limit, not followed
+    "hwfet_kmh_as_mph.csv": lambda: _csv("time_s,speed_mph", fd.cycles.get("HWFET").time,
+                                         fd.cycles.get("HWFET").speed * 3.6),
     "start_50kmh.csv": lambda: _csv("time_s,speed_kmh", [0, 10, 20, 30], [50, 50, 20, 0]),
     "negative.csv": lambda: "time_s,speed_kmh\n0,0\n1,-5\n2,0\n",
     "nan.csv": lambda: "time_s,speed_kmh\n0,0\n1,nan\n2,0\n",
@@ -59,6 +62,8 @@ CASES = [
     pytest.param(["--cycle", "kmh_as_mph.csv"], E, "CycleError", "above 200 km/h", id="kmh-as-mph"),
     pytest.param(["--cycle", "ece_kmh_as_mps.csv"], W, "TraceWarning", "missed the drive",
                  id="urban-kmh-as-mps"),
+    pytest.param(["--cycle", "hwfet_kmh_as_mph.csv"], W, "TraceWarning", "missed the drive",
+                 id="highway-kmh-as-mph"),
     pytest.param(["--cycle", "start_50kmh.csv"], W, "CycleWarning", "starts at 50.0 km/h",
                  id="start-50kmh"),
     pytest.param(["--cycle", "US06"], W, "TraceWarning", "tolerance 2 km/h", id="us06-trace"),
