@@ -166,3 +166,26 @@ def test_cli_keeps_the_traceback_of_a_bug(monkeypatch):
     monkeypatch.setattr(fd, "simulate", bug)
     with pytest.raises(ZeroDivisionError):
         cli.main(["simulate", "--cycle", "ECE15"])
+
+
+def test_second_signal_is_delivered_at_once():
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            assert interrupts.pending()  # the first one waits for a safe point
+            os.kill(os.getpid(), signal.SIGINT)  # the second one does not
+            raise AssertionError("not reached")  # pragma: no cover
+    assert not interrupts.pending()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_ignored_signal_stays_ignored():
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with interrupts.deferred():
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGINT)
+            interrupts.check()
+        assert not interrupts.pending()
+    finally:
+        signal.signal(signal.SIGINT, old)
