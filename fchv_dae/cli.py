@@ -100,9 +100,14 @@ def cmd_simulate(a):
     cyc = _cycle(a.cycle)
     print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)",
           flush=True)
+    keep = a.vars
+    if keep is not None and a.plot:
+        from .plot import PLOT_VARIABLES
+
+        keep = f"{keep},{','.join(PLOT_VARIABLES)}"  # what the figure draws
     try:
         ds = simulate(veh, cyc, params=params, output_step=a.step,
-                      variables=a.vars, max_output_bytes=_max_bytes(a))
+                      variables=keep, max_output_bytes=_max_bytes(a))
     except SimulationError as exc:
         partial = getattr(exc, "partial", None)
         if a.out and partial is not None and partial.sizes.get("time", 0):

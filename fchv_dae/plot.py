@@ -7,6 +7,10 @@ import numpy as np
 from .files import atomic_write
 from .hcu import MODES
 
+#: Dataset variables :func:`plot_simulation` draws (kept by the CLI's ``--vars``).
+PLOT_VARIABLES = ("speed_ref", "speed", "ap", "mode", "p_fc", "p_batt", "p_motor", "soc",
+                  "h2_mass")
+
 
 def plot_simulation(ds, path) -> None:
     """Speed trace, AP, mode timeline, power split, SOC and cumulative hydrogen.

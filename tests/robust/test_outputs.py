@@ -114,3 +114,16 @@ def test_core_variables_selection():
     np.testing.assert_array_equal(ds["c.v"].values, full["c.v"].values)
     with pytest.raises(ParameterError, match="unknown variable"):
         m.simulate(t, variables=["c.vv"])
+
+
+def test_cli_vars_with_a_figure(tmp_path, capfd):
+    import xarray as xr
+
+    from fchv_dae import cli
+
+    out, png = tmp_path / "r.nc", tmp_path / "r.png"
+    assert cli.main(["simulate", "--cycle", "ECE15", "--vars", "stack.i", "--out", str(out),
+                     "--plot", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    with xr.open_dataset(out) as ds:
+        assert "stack.i" in ds and "p_batt" in ds and "motor.tau" not in ds
