@@ -38,8 +38,6 @@ one 0.95 converter and a few per cent of cell loss in the paper's vehicle).
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import sympy as sp
 import xarray as xr
@@ -55,8 +53,9 @@ FALLBACK_SOURCE_EFFICIENCY = 0.5
 CHARGE_SUSTAINING_TOLERANCE = 0.01
 
 
-class OutsideWindowWarning(UserWarning):
-    """A run ended with a metric outside the range its vehicle/controller declares."""
+#: dataset role variables the metrics read (with every energy-role variable and
+#: every declaration with a ``metric`` name)
+ROLES_READ = ("h2_mass", "distance", "speed", "speed_ref", "soc", "mode")
 
 
 def _delta(ds, name):
@@ -194,9 +193,4 @@ def compute_metrics(ds: xr.Dataset, params: dict, system=None) -> dict[str, floa
         out.update(declared_metrics(system, ds, params))
         for key, (lo, hi) in expected_ranges(system, params).items():
             out[f"{key}_expected_min"], out[f"{key}_expected_max"] = lo, hi
-            if key in out and not lo - 1e-9 <= out[key] <= hi + 1e-9:
-                msg = (f"{key} = {out[key]:.4g} is outside the range [{lo:.4g}, {hi:.4g}] "
-                       "the vehicle's controller keeps it in")
-                out[f"{key}_outside_expected"] = 1
-                warnings.warn(msg, OutsideWindowWarning, stacklevel=3)
     return out

@@ -10,14 +10,17 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
+import sympy as sp
 import xarray as xr
 
 from . import __version__
 from .core import SolverOptions, cached_model
 from .core.component import check_assertions
-from .errors import ParameterError
+from .core.results import bytes_per_sample, output_names
+from .errors import CycleWarning, OutputError, ParameterError, TraceWarning, WindowWarning
 from .metrics import compute_metrics
 from .vehicles import resolve_path
 
@@ -60,7 +63,8 @@ def role_variables(ds: xr.Dataset) -> dict[str, xr.DataArray]:
         first = ds[names[0]]
         if len(names) > 1 and first.attrs.get("combine") != "sum":
             continue  # ambiguous role: keep the variables under their paths only
-        da = sum((ds[n] for n in names[1:]), first.copy())
+        # one source: a second name of the same values (no copy of the data)
+        da = sum((ds[n] for n in names[1:]), first.copy(deep=len(names) > 1))
         da.attrs = {k: v for k, v in first.attrs.items() if k not in ("role", "combine")}
         if len(names) > 1:
             da.attrs["long_name"] = f"{first.attrs.get('long_name', role)} (sum over " \
@@ -85,8 +89,102 @@ def _cycle_inputs(model, cycle) -> dict:
     return out
 
 
+#: Default limit of a simulation's Dataset [bytes] (``max_output_bytes``, CLI
+#: ``--max-output-mb``). Choice: 1 GB, a 300-hour run at 1 s with every variable
+#: (about 1.8 KB per output time); a run's peak memory is about twice its Dataset.
+MAX_OUTPUT_BYTES = 1_000_000_000
+
+#: Largest trace error [km/h] a run may end with before a :class:`TraceWarning`.
+#: Source: UNECE GTR No. 15 (WLTP) speed-trace tolerance, +-2 km/h (there within
+#: +-1 s; the run's error is taken at equal times, so this is stricter).
+TRACE_TOLERANCE_KMH = 2.0
+
+
+def _trace_check(ds, params):
+    miss = ds.attrs.get("trace_max_error_kmh")
+    if miss is None or not miss > TRACE_TOLERANCE_KMH:
+        return None
+    t_worst = float(ds.time.values[int(np.argmax(np.abs(
+        ds["speed"].values - ds["speed_ref"].values)))])
+    return TraceWarning, (f"the vehicle missed the drive schedule by up to {miss:.3g} km/h "
+                          f"(at t = {t_worst:.6g} s; tolerance {TRACE_TOLERANCE_KMH:g} km/h): "
+                          "it cannot follow this cycle, compare its results with care")
+
+
+def _window_check(ds, params):
+    """A final SOC outside the window the vehicle's controller declares."""
+    a = ds.attrs
+    if "soc_final" not in a or "soc_final_expected_min" not in a:
+        return None
+    lo, hi, v = a["soc_final_expected_min"], a["soc_final_expected_max"], a["soc_final"]
+    if lo - 1e-9 <= v <= hi + 1e-9:
+        return None
+    return WindowWarning, (f"the run ended at SOC {v:.4g}, outside the window [{lo:.4g}, "
+                           f"{hi:.4g}] its controller keeps the battery in: compare its "
+                           "hydrogen with the SOC-corrected value (h2_corrected_g)")
+
+
+#: Checks of a finished run: ``check(ds, params) -> (WarningClass, text) or None``.
+#: Each hit is one warning line and a line of the Dataset's ``warnings``
+#: attribute. Append a check here to have it reported the same way.
+RUN_CHECKS = [_trace_check, _window_check]
+
+
+def _metric_variables(model) -> set[str]:
+    """Model variables the metrics read: those declared with a role the metrics use,
+    an energy role or a metric name (a ``variables=`` selection keeps them, so the
+    headline metrics are the same with or without it)."""
+    from .metrics import ROLES_READ
+
+    return {n for n, vi in model.flat.info.items()
+            if vi.role in ROLES_READ or vi.energy or vi.metric}
+
+
+def resolve_variables(model, variables) -> list[str] | None:
+    """Model variables to keep for a ``variables=`` selection (None: all).
+
+    Accepts dataset role names (``speed``, ``p_fc``, ``p_friction_brake``) and model
+    paths; raises ParameterError for an unknown name."""
+    if variables is None:
+        return None
+    if isinstance(variables, str):
+        variables = [v for v in variables.replace(",", " ").split() if v]
+    names = output_names(model)
+    by_role: dict[str, list[str]] = {}
+    for n in names:
+        role = model.flat.info[n].role
+        if role:
+            by_role.setdefault(role, []).append(n)
+    keep = set()
+    for v in variables:
+        v = str(v).strip()
+        if v in by_role:
+            keep.update(by_role[v])
+        elif v in names:
+            keep.add(v)
+        else:
+            import difflib
+
+            close = difflib.get_close_matches(v, list(by_role) + names, n=3)
+            raise ParameterError(f"unknown variable {v!r} in variables"
+                                 + (f"; did you mean {', '.join(close)}?" if close else
+                                    "; see `fchv inspect` for the model's variables"))
+    keep |= _metric_variables(model) & set(names)
+    return [n for n in names if n in keep]
+
+
+def _initial_speed(model, values: dict) -> float:
+    """Start value of the state declared with role 'speed' (0 if there is none)."""
+    for n in model.x_names:
+        if model.flat.info[n].role == "speed":
+            e = sp.sympify(model.flat.start[n])
+            return float(e.xreplace({sym: values[sym.name] for sym in e.free_symbols}))
+    return 0.0
+
+
 def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.0,
-             options: SolverOptions | None = None) -> xr.Dataset:
+             options: SolverOptions | None = None, variables=None,
+             max_output_bytes: float | None = MAX_OUTPUT_BYTES) -> xr.Dataset:
     """Simulate ``vehicle`` over drive ``cycle``; returns an xarray.Dataset.
 
     Parameters
@@ -99,6 +197,27 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         Parameter values by dotted path (``fchv params`` lists them).
     output_step : float
         Output sampling [s].
+    variables : list of str, optional
+        Keep only these variables (dataset role names such as ``"speed"``, ``"p_fc"``
+        or model paths), plus those the metrics need; the metrics are the same.
+        Default: every variable.
+    max_output_bytes : float or None
+        Refuse (OutputError, before running) a run whose Dataset would be larger,
+        estimated from the number of output times and variables; None: no limit.
+        Default :data:`MAX_OUTPUT_BYTES`.
+
+    Warnings
+    --------
+    CycleWarning
+        The cycle does not start at the vehicle's initial speed.
+    TraceWarning
+        The vehicle missed the schedule by more than :data:`TRACE_TOLERANCE_KMH`.
+    WindowWarning
+        The final SOC is outside the window the vehicle's controller declares.
+    Each warning is also a line of ``ds.attrs["warnings"]``.
+
+    Ctrl-C (SIGINT) and SIGTERM stop the run between two solver calls; the
+    exception is ``KeyboardInterrupt`` (or what the signal's handler raises).
     """
     from . import cycles as _cycles
 
@@ -109,14 +228,36 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
                              "seconds")
     model = cached_model(vehicle, options or VEHICLE_OPTIONS)
     p, pv = check_params(model, params, vehicle)
+    keep = resolve_variables(model, variables)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
+    n_out = int(np.floor((t1 - t0) / output_step + 1e-9)) + 2
+    size = n_out * bytes_per_sample(model, keep)
+    if max_output_bytes is not None and size > max_output_bytes:
+        raise OutputError(f"output_step = {output_step:g} s gives {n_out} output times over "
+                          f"the {t1 - t0:g} s cycle, about {size / 1e6:.0f} MB of results, "
+                          f"above the limit of {max_output_bytes / 1e6:.0f} MB; use a larger "
+                          "step, keep fewer variables, or raise the limit (max_output_bytes, "
+                          "CLI --max-output-mb)")
+    run_warnings = []
+    text = _cycles.start_warning(cycle, _initial_speed(model, pv))
+    if text:
+        run_warnings.append((CycleWarning, text))
+        warnings.warn(text, CycleWarning, stacklevel=2)  # now: the run may fail
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
-    ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle))
+    ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle), variables=keep)
     ds = ds.assign(role_variables(ds))  # one merge: item-by-item assignment re-merges
-    metrics = compute_metrics(ds, pv, vehicle)
-    ds.attrs.update(metrics)
+    ds.attrs.update(compute_metrics(ds, pv, vehicle))
+    for check in RUN_CHECKS:
+        hit = check(ds, pv)
+        if hit:
+            run_warnings.append(hit)
+    ds.attrs["warnings"] = "\n".join(f"{cls.__name__}: {msg}" for cls, msg in run_warnings)
+    ds.attrs["trace_tolerance_kmh"] = TRACE_TOLERANCE_KMH
+    for cls, msg in run_warnings:
+        if cls is not CycleWarning:
+            warnings.warn(msg, cls, stacklevel=2)
     ds.attrs.update({
         "cycle": cycle.name,
         "cycle_source": cycle.source,

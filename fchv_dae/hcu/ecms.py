@@ -29,8 +29,10 @@ residual falls strictly with ``i_k``, so it has one root (``ln`` uses a smooth
 ``max(i, i0)`` of width ``i_smooth``, wide enough for IDAS's Newton; the square
 root's argument is kept above ``(E/20)^2``, beyond the battery's fold). The two branch optima
 bracket the kink ``P_motor/eta_fc`` (battery idle) and the convex minimiser is
-``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``, then clipped to the stack's range
-and the battery's discharge limit, and capped by the interface's charge limit.
+``P* = min(P_dis, max(P_chg, P_motor/eta_fc))``. The stack is switched off (an
+event with hysteresis) while ``P*`` is below ``p_fc_min`` and on again above twice
+it; the request is then raised to the battery's discharge limit if needed and
+capped by the interface's charge limit.
 Why not a table: the implicit equations follow every stack and battery
 parameter a study sets, with no table to rebuild; why not a closed form: the
 optimum is not elementary (Lambert-W at best) and CasADi has no such function.
@@ -49,7 +51,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Assign, Discrete, Parameter, Variable
+from ..core import Assign, Discrete, Parameter, Variable, hysteresis
 from .interface import EnergyController
 
 MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
@@ -82,7 +84,13 @@ class ECMS(EnergyController):
                          "when the optimum crosses i0 = 0.29 A on UDDS; the curve then differs "
                          "by < 5 W below 2 A)", bounds=(1e-3, 10.0))
 
+    p_fc_min = Parameter(300.0, "W", "the stack is switched off when the optimum falls below "
+                         "this, on again above twice it (choice: a stack's balance of plant "
+                         "needs a few hundred W; the switch also keeps IDAS away from the "
+                         "stack's zero-current corner)", bounds=(1.0, 1e4))
+
     mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
+    s_fc = Discrete(0, "1", "stack on (the optimum is above p_fc_min)")
 
     s_eq = Variable(1.45, "1", "equivalence factor s")
     i_dis = Variable(60.0, "A", "stack current of the discharging-branch optimum")
@@ -129,7 +137,7 @@ class ECMS(EnergyController):
             sp.Eq(self.p_dis, self._stack_power(self.i_dis)),
             sp.Eq(self.p_chg, self._stack_power(self.i_chg)),
             sp.Eq(self.p_opt, sp.Min(self.p_dis, sp.Max(self.p_chg, kink))),
-            sp.Eq(self.p_fc_want, sp.Max(self.stack_floor(), self.p_opt)),
+            sp.Eq(self.p_fc_want, sp.Max(self.stack_floor(), self.s_fc * self.p_opt)),
             sp.Eq(self.tau_ref, sp.Piecewise((0, stop), (-self.regen_torque(), brake),
                                              (self.ap.u * self.t_avail, True))),
             sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), brake), (0, True))),
@@ -147,4 +155,6 @@ class ECMS(EnergyController):
             (2, sp.Eq(self.s_brake, one)),
             (1, True),
         )
-        return super().events() + [Assign(self.mode, mode, "ECMS mode (pedal and speed)")]
+        return super().events() + hysteresis("P_opt>P_fc_min", self.s_fc, self.p_opt,
+                                             self.p_fc_min, 2 * self.p_fc_min) + [
+            Assign(self.mode, mode, "ECMS mode (pedal and speed)")]

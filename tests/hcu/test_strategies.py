@@ -122,15 +122,19 @@ def test_battery_cannot_pass_full_charge():
 
 
 def test_thresholds_move_the_mode_times(hcu_veh):
-    # EUDC: Accel_FCBat 56 s at the defaults (AP_th 0.3, P_th 8 kW); measured 17 s at
-    # AP_th 0.6 and 110 s at P_th 4 kW. Margins of ~2x around those, so the test fails
-    # if a threshold stops acting, not on solver noise.
-    base = _quiet_sim(hcu_veh, "EUDC").attrs["time_in_Accel_FCBat_s"]
-    high_ap = _quiet_sim(hcu_veh, "EUDC", **{"hcu.ap_threshold": 0.6}).attrs
-    low_p = _quiet_sim(hcu_veh, "EUDC", **{"hcu.p_threshold": 4000.0}).attrs
-    assert 30.0 < base
-    assert high_ap["time_in_Accel_FCBat_s"] < 0.5 * base
-    assert low_p["time_in_Accel_FCBat_s"] > 1.5 * base
+    # EUDC, time in Accel_FCBat (measured): 34 s at the defaults (AP_th 0.3), 5 s at
+    # AP_th 0.45, 56 s at AP_th 0.2; with AP_th 0.1 (so that P_th binds) 132 s at
+    # P_th 4 kW and 38 s at 10 kW. Margins of ~1.5-2x, so the test fails if a
+    # threshold stops acting, not on solver noise.
+    def accel(**p):
+        return _quiet_sim(hcu_veh, "EUDC", **p).attrs["time_in_Accel_FCBat_s"]
+
+    base = accel()
+    assert 20.0 < base
+    assert accel(**{"hcu.ap_threshold": 0.45}) < 0.5 * base
+    assert accel(**{"hcu.ap_threshold": 0.2}) > 1.3 * base
+    assert accel(**{"hcu.ap_threshold": 0.1, "hcu.p_threshold": 4000.0}) > \
+        2.0 * accel(**{"hcu.ap_threshold": 0.1, "hcu.p_threshold": 10000.0})
     slow = _quiet_sim(hcu_veh, "ECE15", **{"hcu.v_threshold": 12.0}).attrs
     fast = _quiet_sim(hcu_veh, "ECE15", **{"hcu.v_threshold": 2.0}).attrs
     assert slow["time_in_Start_s"] > fast["time_in_Start_s"] + 20.0

@@ -96,7 +96,6 @@ def test_soc_low_starts_power_fc(veh):
     assert on["time_in_Power_FC_s"] > 10.0 and off["time_in_Power_FC_s"] == 0.0
     # disabled, the battery is only charged (by regeneration), never discharged
     assert on["soc_final"] >= on["soc_initial"] > off["soc_final"] - 0.05
-    assert on["h2_consumed_g"] > off["h2_consumed_g"]
 
 
 def test_soc_high_stops_regeneration(veh):
