@@ -86,3 +86,19 @@ class CycleError(FchvError, ValueError):
 
 class StudyError(FchvError, ValueError):
     """A study file or study object is invalid."""
+
+
+class OptimalControlError(FchvError, ValueError):
+    """The optimal-control (dynamic programming) problem cannot be solved as posed."""
+
+
+class InfeasibleCycleError(OptimalControlError):
+    """The powertrain cannot follow the drive cycle (torque, grip or power)."""
+
+
+class UnreachableTargetError(OptimalControlError):
+    """The final SOC asked for lies outside the range the cycle can reach."""
+
+
+class GridError(OptimalControlError):
+    """The DP grid settings are invalid or too coarse for the problem."""

@@ -1,0 +1,250 @@
+"""Backward-facing quasi-static model of the fuel-cell hybrid powertrain.
+
+Every relation is solved from the simulator's own component equations by
+:func:`~fchv_dae.optimal.relations.solve_component` with the vehicle's
+parameter values; this module only walks the chain backward, from the speed
+trace to the DC bus, through the connections of ``paper_fchv`` (connected
+potentials are equal, the flows of connected flanges sum to zero)::
+
+    body      F = m a + F_aero + F_roll + F_grade      (VehicleBody, v and a from the trace)
+    wheels    F_x = F / n_wheels each; slip from the tyre's magic formula (inverted
+              numerically), Omega from the slip, wheel torque = Iw dOmega/dt + re F_x
+    diff      w_c = mean(Omega), tau_c = sum of the wheel torques
+    gear      w_m = ratio(v) w_c, tau_m = tau_c / ratio
+    motor     P_motor(w_m, tau_m) with its loss model; |tau_m| <= T_max(w_m);
+              braking: regeneration up to the envelope, the rest friction brakes
+    bus       P_motor = eta_fc P_fc + P_batt,bus    (one-way FC converter, two-way
+              battery converter with its direction-dependent efficiency)
+    battery   E(SOC), i from V i = P with V = E - R i, d(it)/dt = i/3600
+
+Quasi-static choices (documented, quantified by the replay test): the vehicle
+follows the trace exactly (no driver dynamics), the fuel cell's activation
+voltage is at its steady state (``der(v_act) = 0``: the 1 s lag of the stack
+is neglected), ``dOmega/dt`` is the wheel speed's rate at constant slip, both
+wheels carry the same force (exact for two identical wheels on an open
+differential, the paper's vehicle), the motor is disabled only when the
+vehicle stands still over a whole step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..components.battery import Battery
+from ..components.dcdc import BidirectionalConverter, UnidirectionalConverter
+from ..components.driveline import Differential, VariableRatioGear
+from ..components.fuel_cell import FuelCellStack
+from ..components.motor import PMSM
+from ..components.vehicle import VehicleBody, Wheel
+from ..errors import InfeasibleCycleError, ModelError
+from .relations import solve_component
+
+
+def _find(vehicle, cls, many=False):
+    found = [c for c in vehicle.walk() if isinstance(c, cls)]
+    if not found or (len(found) > 1 and not many):
+        raise ModelError(f"the quasi-static model needs {'at least' if many else 'exactly'} "
+                         f"one {cls.__name__} in {getattr(vehicle, '_name', 'the vehicle')}, "
+                         f"found {len(found)}")
+    return found if many else found[0]
+
+
+def bisect(f, target, lo, hi, n_iter=60):
+    """Vectorised bisection for ``f(x) = target`` with ``f`` increasing on [lo, hi]."""
+    target = np.asarray(target, dtype=float)
+    lo = np.broadcast_to(np.asarray(lo, float), target.shape).copy()
+    hi = np.broadcast_to(np.asarray(hi, float), target.shape).copy()
+    for _ in range(n_iter):
+        mid = 0.5 * (lo + hi)
+        up = f(mid) < target
+        lo = np.where(up, mid, lo)
+        hi = np.where(up, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+class QuasiStaticFCHV:
+    """Power-flow functions of a vehicle at given parameter values.
+
+    Parameters
+    ----------
+    vehicle : FCHV
+        A vehicle built like ``fchv_dae.vehicles.paper_fchv()``.
+    values : dict
+        Every parameter value by path (free and derived), e.g. the second
+        return value of :func:`fchv_dae.simulation.check_params`.
+    """
+
+    def __init__(self, vehicle, values: dict):
+        self.values = dict(values)
+        self.stack = _find(vehicle, FuelCellStack)
+        self.fc_conv = _find(vehicle, UnidirectionalConverter)
+        self.batt_conv = _find(vehicle, BidirectionalConverter)
+        self.battery = _find(vehicle, Battery)
+        self.motor = _find(vehicle, PMSM)
+        self.gear = _find(vehicle, VariableRatioGear)
+        self.diff = _find(vehicle, Differential)
+        self.wheels = _find(vehicle, Wheel, many=True)
+        self.body = _find(vehicle, VehicleBody)
+        v = self.values
+        sc = solve_component
+        self._body = sc(self.body, v, ["v", "der(v)", "grade"], ["body.f", "fz_out.u"])
+        self._tyre = [sc(w, v, ["slip", "fz.u"], ["fx"]) for w in self.wheels]
+        self._omega = [sc(w, v, ["slip", "v"], ["w"]) for w in self.wheels]
+        self._wheel_tau = [sc(w, v, ["der(w)", "fx", "tau_brake"], ["flange.tau"])
+                           for w in self.wheels]
+        self._slip_loss = [sc(w, v, ["fx", "w", "v"], ["der(e_slip)"]) for w in self.wheels]
+        self._diff = sc(self.diff, v, ["flange_1.w", "flange_2.w", "flange_1.tau",
+                                       "flange_2.tau"], ["flange_c.w", "flange_c.tau"])
+        self._gear = sc(self.gear, v, ["speed.u", "flange_b.w", "flange_b.tau"],
+                        ["ratio", "flange_a.w", "flange_a.tau"])
+        self._motor = sc(self.motor, v, ["w", "tau", "enable.u"], ["t_max", "p_elec"])
+        self._fc_conv = sc(self.fc_conv, v, ["p_low"], ["p_high"])
+        self._batt_conv = sc(self.batt_conv, v, ["p_high"], ["p_low"])
+        self._stack = sc(self.stack, v, ["i"], ["p_elec", "der(h2_mass)"], steady=("v_act",))
+        self._stack_max = sc(self.stack, v, [], ["p_max"])
+        self._batt_soc = sc(self.battery, v, ["soc"], ["it", "e", "p_dis_max"])
+        self._batt_i = sc(self.battery, v, ["e", "p_elec"], ["i"],
+                          branch={"i": ({"e": 200.0, "p_elec": 0.0}, 0.0)})
+        self._batt_it = sc(self.battery, v, ["it", "i"], ["der(it)", "soc"])
+        self._batt_vlim = sc(self.battery, v, ["e", "v"], ["p_elec"])
+        self._batt_p = sc(self.battery, v, ["e", "i"], ["p_elec"])
+        self._batt_rate = sc(self.battery, v, ["der(it)"], ["i"])
+        if len(self.wheels) != 2:
+            raise ModelError("the quasi-static model expects the two wheels of an open "
+                             f"differential, found {len(self.wheels)}")
+        self.p_fc_max = float(self._stack_max["p_max"]())
+        self._i_fc_hi = self._stack_current_bound()
+
+    # ------------------------------------------------------------- parameters
+    def value(self, comp, name):
+        path = f"{comp.path}.{name}"
+        return float(self.values[path]) if path in self.values else float(comp.value(name))
+
+    @property
+    def has_charge_limit(self) -> bool:
+        """True when the battery declares a charge cut-off voltage ``v_max``."""
+        return "v_max" in self.battery.declarations()
+
+    # ------------------------------------------------------------------ stack
+    def _stack_current_bound(self) -> float:
+        p = self._stack["p_elec"]
+        i = 1.0
+        for _ in range(60):
+            if p(i) >= self.p_fc_max:
+                return i
+            if p(2 * i) <= p(i):
+                break
+            i *= 2
+        raise ModelError(f"{self.stack.path}: the stack's polarisation curve does not reach "
+                         f"its maximum power p_max = {self.p_fc_max:.0f} W")
+
+    def stack_at(self, p_fc):
+        """Stack current [A] and hydrogen mass rate [kg/s] at electrical power ``p_fc`` [W]."""
+        p_fc = np.asarray(p_fc, dtype=float)
+        i = bisect(self._stack["p_elec"], p_fc, 0.0, self._i_fc_hi, n_iter=80)
+        i = np.where(p_fc <= 0.0, 0.0, i)
+        return i, self._stack["der(h2_mass)"](i)
+
+    def fc_to_bus(self, p_fc):
+        """Power the FC converter delivers to the bus for stack power ``p_fc``."""
+        return self._fc_conv["p_high"](np.maximum(p_fc, 0.0))
+
+    # ---------------------------------------------------------------- battery
+    def battery_state(self, soc):
+        """``(it [A*h], E [V], discharge capability [W], charge capability [W] or inf)``."""
+        soc = np.asarray(soc, dtype=float)
+        it = self._batt_soc["it"](soc)
+        e = self._batt_soc["e"](soc)
+        p_dis = self._batt_soc["p_dis_max"](soc)
+        if self.has_charge_limit:
+            v_max = self.value(self.battery, "v_max")
+            p_chg = np.maximum(-self._batt_vlim["p_elec"](e, v_max), 0.0)
+        else:
+            p_chg = np.full(soc.shape, np.inf)
+        return it, e, p_dis, p_chg
+
+    def battery_current(self, e, p_term):
+        """Battery current [A] at no-load voltage ``e`` and terminal power ``p_term``."""
+        return self._batt_i["i"](e, p_term)
+
+    def soc_after(self, it, i, dt):
+        """SOC after ``dt`` seconds at current ``i`` from extracted charge ``it``."""
+        return self._batt_it["soc"](it + self._batt_it["der(it)"](it, i) * dt, i)
+
+    def charge_to(self, soc_hi, it, e, dt):
+        """Terminal power [W] (< 0) that brings the SOC to ``soc_hi`` in ``dt`` seconds."""
+        it_hi = self._batt_soc["it"](soc_hi)
+        i = self._batt_rate["i"]((it_hi - it) / dt)
+        return self._batt_p["p_elec"](e, i)
+
+    def bus_to_battery(self, p_bus):
+        """Battery terminal power for the power ``p_bus`` the converter gives the bus."""
+        return self._batt_conv["p_low"](p_bus)
+
+    def battery_to_bus(self, p_term):
+        """Inverse of :meth:`bus_to_battery` for |power| < 1 MW.
+
+        The converter's relation is monotonic but not invertible in closed form
+        (a tanh blend of the two directions); it is tabulated on 20001 points
+        spaced as x^3 (0.4 W apart at the 50 W blend, where it bends; linear
+        beyond, where the linear interpolation is exact) and interpolated.
+        """
+        if not hasattr(self, "_inv_table"):
+            hi = 1e6 * np.linspace(-1.0, 1.0, 20001) ** 3
+            self._inv_table = (self._batt_conv["p_low"](hi), hi)
+        lo_tab, hi_tab = self._inv_table
+        p_term = np.asarray(p_term, dtype=float)
+        out = np.interp(p_term, lo_tab, hi_tab)
+        return np.where(np.isfinite(p_term), out, p_term)
+
+    # -------------------------------------------------------------- mechanics
+    def _slip(self, j, fx, fz, t):
+        tyre = self._tyre[j]
+        grid = np.linspace(0.0, 1.0, 2001)
+        mu = tyre["fx"](grid, 1.0)
+        s_pk = grid[int(np.argmax(mu))]
+        fx_pk = tyre["fx"](s_pk, fz)
+        bad = np.abs(fx) > fx_pk
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InfeasibleCycleError(
+                f"at t = {t[k]:.1f} s the cycle asks {abs(fx[k]):.0f} N of tyre force per "
+                f"wheel, more than the tyre's peak grip {fx_pk[k]:.0f} N")
+        return bisect(lambda s: tyre["fx"](s, fz), fx, -s_pk, s_pk)
+
+    def mechanics(self, t, v, a, grade, enable):
+        """Motor speed, torque needed at the shaft and its envelope, at points of the trace.
+
+        Returns a dict of arrays: ``w_motor`` [rad/s], ``tau_need`` [N*m] (> 0
+        traction, < 0 braking), ``t_max`` [N*m], ``p_wheels`` [W] (power into the
+        wheels' axles), ``p_slip`` [W] (tyre slip loss).
+        """
+        force = self._body["body.f"](v, a, grade)
+        fz = self._body["fz_out.u"](v, a, grade)
+        n_w = len(self.wheels)
+        w_wh, tau_wh, p_slip = [], [], 0.0
+        for j in range(n_w):
+            fx = force / n_w
+            slip = self._slip(j, fx, fz, t)
+            om = self._omega[j]["w"]
+            w = om(slip, v)
+            dv = 1e-3
+            dw = (om(slip, v + dv) - om(slip, v - dv)) / (2 * dv) * a
+            w_wh.append(w)
+            tau_wh.append(self._wheel_tau[j]["flange.tau"](dw, fx, 0.0))
+            p_slip = p_slip + self._slip_loss[j]["der(e_slip)"](fx, w, v)
+        # diff: flange_j connected to wheel j (flows sum to zero)
+        w_c = self._diff["flange_c.w"](w_wh[0], w_wh[1], -tau_wh[0], -tau_wh[1])
+        tau_c = self._diff["flange_c.tau"](w_wh[0], w_wh[1], -tau_wh[0], -tau_wh[1])
+        # gear flange_b connected to the diff's carrier
+        w_m = self._gear["flange_a.w"](v, w_c, -tau_c)
+        tau_a = self._gear["flange_a.tau"](v, w_c, -tau_c)
+        # motor flange connected to flange_a: motor.flange.tau = -tau_a, tau = -flange.tau
+        tau_need = tau_a
+        t_max = self._motor["t_max"](w_m, tau_need, enable)
+        return {"w_motor": w_m, "tau_need": tau_need, "t_max": t_max,
+                "p_wheels": sum(tw * ww for tw, ww in zip(tau_wh, w_wh, strict=True)),
+                "p_slip": p_slip}
+
+    def motor_power(self, w, tau, enable):
+        return self._motor["p_elec"](w, tau, enable)

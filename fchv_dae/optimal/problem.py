@@ -1,0 +1,454 @@
+"""The dynamic-programming optimum of the hydrogen consumption on a drive cycle.
+
+State: battery SOC on a uniform grid. Control: the stack's electrical power on
+a uniform grid over ``[0, P_max]`` (0 = fuel cell off). Stage cost: the
+hydrogen mass the stack consumes over the step. Constraint: final SOC at least
+the target (the initial SOC unless given), enforced by a terminal penalty
+``kappa * max(target - SOC_N, 0)`` with ``kappa`` ten times the largest
+hydrogen value of a unit of SOC (charging the battery from the stack at its
+worst efficiency), so falling short is never cheaper than charging, and the
+cost-to-go stays finite for the interpolation; the target is checked reachable
+first. Infeasible (SOC, power) pairs (battery beyond its discharge or charge
+capability, SOC outside the grid) cost infinity.
+
+Time: steps of ``dt`` along the cycle. The powertrain's demand (motor power,
+regenerative range) is control independent and is averaged over each step by
+Gauss-Legendre quadrature of the quasi-static chain at ``n_quad`` points; the
+battery's SOC update uses the step-mean battery power and the no-load voltage
+at the start of the step (explicit Euler: the voltage changes by < 0.01 % per
+step).
+
+>>> import fchv_dae as fd
+>>> ds = fd.optimal(fd.vehicles.paper_fchv(), "ECE15", soc_step=2e-3, p_step=500.0)
+>>> ds.attrs["soc_final"] >= ds.attrs["soc_target"] - 1e-9
+True
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+
+import numpy as np
+import xarray as xr
+
+from .. import __version__
+from ..errors import GridError, InfeasibleCycleError, UnreachableTargetError
+from .dp import DPResult, dynamic_programming, interp_uniform, reachable, rollout
+from .powertrain import QuasiStaticFCHV
+
+
+def _resolve(vehicle, cycle, params):
+    from .. import cycles as _cycles
+    from ..core import cached_model
+    from ..simulation import VEHICLE_OPTIONS, check_params
+
+    if isinstance(cycle, str):
+        cycle = _cycles.get(cycle)
+    model = cached_model(vehicle, VEHICLE_OPTIONS)
+    user, values = check_params(model, params)
+    return cycle, user, values
+
+
+class Problem:
+    """The vehicle's optimal-control problem on one cycle (steps, demand, battery grid).
+
+    Built by :func:`optimal` and :func:`replay`; ``transition`` is the one
+    model both use.
+    """
+
+    def __init__(self, qs: QuasiStaticFCHV, cycle, dt: float = 1.0, n_quad: int = 2):
+        if not (math.isfinite(dt) and dt > 0):
+            raise GridError(f"dt = {dt} must be a positive number of seconds")
+        if int(n_quad) != n_quad or not 1 <= n_quad <= 8:
+            raise GridError(f"n_quad = {n_quad} must be an integer in [1, 8]")
+        self.qs, self.cycle, self.dt = qs, cycle, float(dt)
+        t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
+        n = max(int(math.ceil((t1 - t0) / dt - 1e-9)), 1)
+        self.t = np.minimum(t0 + dt * np.arange(n + 1), t1)
+        self.h = np.diff(self.t)
+        self._demand(int(n_quad))
+
+    @property
+    def n_steps(self) -> int:
+        return self.h.size
+
+    def _demand(self, n_quad):
+        xi, wq = np.polynomial.legendre.leggauss(n_quad)
+        tq = self.t[:-1, None] + self.h[:, None] * (1 + xi[None, :]) / 2
+        wq = np.broadcast_to(wq / 2, tq.shape)
+        cyc = self.cycle
+        eps = 1e-6
+        v = cyc.speed_at(tq)
+        a = (cyc.speed_at(tq + eps) - cyc.speed_at(tq - eps)) / (2 * eps)
+        grade = cyc.grade_at(tq)
+        vk = cyc.speed_at(self.t)
+        moving = (np.max(v, axis=1) > 0) | (vk[:-1] > 0) | (vk[1:] > 0)
+        enable = np.broadcast_to(moving[:, None].astype(float), tq.shape)
+        m = self.qs.mechanics(tq.ravel(), v.ravel(), a.ravel(), grade.ravel(), enable.ravel())
+        m = {k: x.reshape(tq.shape) for k, x in m.items()}
+        w, tau, tmax = m["w_motor"], m["tau_need"], m["t_max"]
+        over = tau > tmax * (1 + 1e-9)
+        if over.any():
+            k, q = np.unravel_index(int(np.argmax(over)), over.shape)
+            raise InfeasibleCycleError(
+                f"at t = {tq[k, q]:.1f} s ({v[k, q] * 3.6:.1f} km/h, {a[k, q]:.2f} m/s^2) the "
+                f"cycle asks {tau[k, q]:.0f} N*m of the motor, more than its envelope "
+                f"{tmax[k, q]:.0f} N*m ({tau[k, q] * w[k, q] / 1e3:.1f} kW asked, "
+                f"{tmax[k, q] * w[k, q] / 1e3:.1f} kW available at that speed)")
+        regen = np.maximum(tau, -tmax)
+        p_lo = self.qs.motor_power(w, regen, enable)
+        p_hi = np.where(tau < 0, self.qs.motor_power(w, np.zeros_like(w), enable), p_lo)
+        self.p_motor_lo = np.sum(wq * p_lo, axis=1)   # full regeneration
+        self.p_motor_hi = np.sum(wq * p_hi, axis=1)   # friction brakes only
+        self.p_wheels = np.sum(wq * m["p_wheels"], axis=1)
+        self.p_slip = np.sum(wq * m["p_slip"], axis=1)
+        self.distance = float(np.sum(self.h * np.sum(wq * v, axis=1)))
+        self.speed = vk
+
+    # ----------------------------------------------------------------- battery
+    def battery_grid(self, grid, soc_hi):
+        """Precompute the battery on the SOC grid; ``soc_hi`` caps every charge."""
+        self.soc_hi = float(soc_hi)
+        self._grid = grid
+        self._bgrid = self.qs.battery_state(grid)
+        self._cap = {}
+
+    def _battery(self, soc, k):
+        """``(it, E, discharge capability, largest bus power the battery may take,
+        battery terminal power at that bus power)``.
+
+        The charge is capped by the battery's charge capability and by the SOC
+        limit (regeneration beyond either goes to the friction brakes).
+        """
+        h = float(self.h[k])
+        on_grid = soc is getattr(self, "_grid", None)
+        if on_grid and h in self._cap:
+            return self._cap[h]
+        it, e, p_dis, p_chg = self._bgrid if on_grid else self.qs.battery_state(soc)
+        p_soc = self.qs.charge_to(self.soc_hi, it, e, h)
+        p_cap = -np.minimum(p_chg, np.maximum(-p_soc, 0.0))
+        c_bus = -self.qs.battery_to_bus(p_cap)
+        out = (it, e, p_dis, c_bus, self.qs.bus_to_battery(-c_bus))
+        if on_grid:
+            self._cap[h] = out
+        return out
+
+    def flows(self, k, soc, fc_bus):
+        """Power flows of step ``k`` for SOCs ``soc`` (n,) and FC bus powers (m,).
+
+        Returns ``(p_batt_bus, p_batt, i_batt, feasible)``, arrays (n, m).
+        """
+        it, e, p_dis, c_bus, p_cap = self._battery(soc, k)
+        lo = self.p_motor_lo[k] - fc_bus   # full regeneration
+        hi = self.p_motor_hi[k] - fc_bus   # no regeneration
+        capped = lo[None, :] < -c_bus[:, None]
+        pb = np.where(capped, -c_bus[:, None], lo[None, :])
+        pt = np.where(capped, p_cap[:, None], self.qs.bus_to_battery(lo)[None, :])
+        ok = (~capped | (pb <= hi[None, :] + 1e-9)) & (pt <= p_dis[:, None])
+        i = self.qs.battery_current(e[:, None], pt)
+        return pb, pt, i, ok & np.isfinite(i)
+
+    def transition(self, k, soc, fc_bus, h2_rate):
+        """``(SOC after step k, hydrogen of the step [g])`` for every (soc, control) pair."""
+        it = self._battery(soc, k)[0]
+        _, _, i, ok = self.flows(k, soc, fc_bus)
+        nxt = self.qs.soc_after(it[:, None], i, self.h[k])
+        # a charge capped at the SOC limit lands on it (up to rounding)
+        nxt = np.where(nxt <= self.soc_hi + 1e-9, np.minimum(nxt, self.soc_hi), nxt)
+        cost = np.where(ok, (h2_rate * 1e3 * self.h[k])[None, :], np.inf)
+        return np.where(ok, nxt, np.nan), cost
+
+
+def _controls(qs, p_step):
+    p_max = qs.p_fc_max
+    if not (math.isfinite(p_step) and p_step > 0):
+        raise GridError(f"p_step = {p_step} W must be a positive number")
+    n = int(math.ceil(p_max / p_step - 1e-9)) + 1
+    if n < 11:
+        raise GridError(f"p_step = {p_step:g} W is too coarse: the stack's range [0, "
+                        f"{p_max:.0f}] W needs at least 10 power steps (p_step <= "
+                        f"{p_max / 10:.0f} W)")
+    p = np.linspace(0.0, p_max, n)
+    i, mdot = qs.stack_at(p)
+    return p, i, mdot, qs.fc_to_bus(p)
+
+
+def _soc_grid(soc0, target, step, lo, hi):
+    if not (math.isfinite(step) and step > 0):
+        raise GridError(f"soc_step = {step} must be a positive fraction")
+    if not lo < hi:
+        raise GridError(f"soc_bounds = ({lo}, {hi}): the lower bound must be below the upper")
+    for name, s in (("initial SOC", soc0), ("soc_final", target)):
+        if not lo <= s <= hi:
+            raise GridError(f"{name} = {s:.4f} lies outside the SOC grid [{lo:.4f}, {hi:.4f}]")
+    n_lo = int(math.floor((soc0 - lo) / step + 1e-9))
+    n_hi = int(math.floor((hi - soc0) / step + 1e-9))
+    if n_lo + n_hi + 1 < 5:
+        raise GridError(f"soc_step = {step:g} is too coarse: the SOC range [{lo:.4f}, "
+                        f"{hi:.4f}] holds {n_lo + n_hi + 1} grid points, at least 5 needed")
+    return soc0 + step * np.arange(-n_lo, n_hi + 1)
+
+
+def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None = None,
+            soc_step: float = 1e-3, p_step: float = 100.0, dt: float = 1.0,
+            soc_bounds: tuple[float, float] | None = None, soc_window: float = 0.15,
+            n_quad: int = 2) -> xr.Dataset:
+    """Minimum-hydrogen operation of ``vehicle`` on ``cycle`` by dynamic programming.
+
+    Parameters
+    ----------
+    vehicle : FCHV
+        For example ``fchv_dae.vehicles.paper_fchv()``; its component equations
+        and parameter values define the quasi-static model.
+    cycle : DriveCycle or str
+        A cycle or a name for :func:`fchv_dae.cycles.get`.
+    params : dict, optional
+        Parameter values by dotted path, as for :func:`fchv_dae.simulate`.
+    soc_final : float, optional
+        Lowest admissible final SOC (default: the initial SOC ``battery.soc0``).
+    soc_step : float
+        SOC grid step [-] (default 0.001).
+    p_step : float
+        Largest stack power step of the control grid [W] (default 100).
+    dt : float
+        Time step [s] (default 1).
+    soc_bounds : (float, float), optional
+        SOC range of the grid, inside the battery's range ``battery.soc_min`` to 1.
+        Default: ``soc_window`` either side of the initial and target SOC,
+        widened automatically while the optimum reaches its edge.
+    soc_window : float
+        Half width of the default SOC window (default 0.15).
+    n_quad : int
+        Gauss-Legendre points per step for the powertrain demand (default 2).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``soc``, ``h2_mass`` (cumulative) on ``time``; ``p_fc``, ``p_batt``,
+        ``p_batt_bus``, ``p_motor``, ``i_fc``, ``i_batt`` per step; the totals,
+        grid settings and parameter values in the attributes.
+    """
+    t_start = _time.perf_counter()
+    cycle, user, values = _resolve(vehicle, cycle, params)
+    qs = QuasiStaticFCHV(vehicle, values)
+    prob = Problem(qs, cycle, dt=dt, n_quad=n_quad)
+    soc0 = float(values[f"{qs.battery.path}.soc0"])
+    target = soc0 if soc_final is None else float(soc_final)
+    if not math.isfinite(target):
+        raise GridError(f"soc_final = {soc_final} must be a finite fraction")
+    phys = (float(values[f"{qs.battery.path}.soc_min"]), 1.0)
+    if soc_bounds is not None:
+        lo, hi = (float(b) for b in soc_bounds)
+        if lo < phys[0] or hi > phys[1]:
+            raise GridError(f"soc_bounds = ({lo}, {hi}) must lie inside the battery's range "
+                            f"[{phys[0]}, {phys[1]}] (battery.soc_min to a full battery)")
+    else:
+        lo, hi = phys
+    _soc_grid(soc0, target, float(soc_step), lo, hi)  # argument checks
+    p, i_fc, mdot, fc_bus = _controls(qs, float(p_step))
+
+    def trans(k, soc):
+        return prob.transition(k, soc, fc_bus, mdot)
+
+    # a single step's largest SOC change must span grid steps, else the DP cannot see it
+    it0, e0, _, _ = qs.battery_state(np.array([soc0]))
+    d_full = abs(float(qs.soc_after(it0, qs.battery_current(
+        e0, qs.bus_to_battery(-fc_bus[-1:])), prob.h.max())[0]) - soc0)
+    if soc_step > d_full:
+        raise GridError(f"soc_step = {soc_step:g} is too coarse: one {prob.h.max():g} s step "
+                        f"at full stack power changes the SOC by {d_full:.2g}; use soc_step "
+                        f"<= {d_full:.2g}")
+    prob.battery_grid(np.array([lo, hi]), hi)
+    _check_reachable(prob, trans, soc0, target, lo, hi, cycle)
+    # terminal penalty: 10x the largest hydrogen value of one unit of SOC
+    q_ah = float(qs.battery_state(np.array([0.0]))[0][0])
+    e_max = float(np.max(qs.battery_state(np.linspace(lo, hi, 101))[1]))
+    worst = float(np.max(mdot[1:] * 1e3 / fc_bus[1:]))  # g/J at the bus
+    kappa = 10.0 * worst * e_max * q_ah * 3600.0 / 0.5
+
+    def terminal(s):
+        return kappa * np.maximum(target - np.asarray(s, float), 0.0)
+
+    # the SOC window: the given bounds, or +-soc_window around the initial and target
+    # SOCs, widened (doubled) while the optimum comes within two grid steps of an edge
+    # that is not a physical limit
+    width = float(soc_window)
+    if not (math.isfinite(width) and width > 0):
+        raise GridError(f"soc_window = {soc_window} must be a positive fraction")
+    t_dp = _time.perf_counter()
+    while True:
+        wlo, whi = (lo, hi) if soc_bounds is not None else (
+            max(lo, min(soc0, target) - width), min(hi, max(soc0, target) + width))
+        grid = _soc_grid(soc0, target, float(soc_step), wlo, whi)
+        prob.battery_grid(grid, hi)
+        res = dynamic_programming(grid, prob.n_steps, trans, terminal)
+        res = _ExactTerminal(res.grid, res.cost_to_go, terminal)
+        soc, u, cost = rollout(res, soc0, trans)
+        edge = 2 * soc_step
+        touch = ((grid[0] > lo and soc.min() < grid[0] + edge)
+                 or (grid[-1] < hi and soc.max() > grid[-1] - edge))
+        if soc_bounds is not None or not touch:
+            break
+        width *= 2
+    t_dp = _time.perf_counter() - t_dp
+    ds = _dataset(prob, res, soc, u, cost, p, i_fc, fc_bus, soc0, target, kappa)
+    h = grid[1] - grid[0]
+    j0 = res.cost_to_go[0]
+    k0 = int(round((soc0 - grid[0]) / h))
+    sl = j0[max(k0 - 1, 0):k0 + 2]
+    lam = float(-(sl[-1] - sl[0]) / (h * (len(sl) - 1))) if np.all(np.isfinite(sl)) else \
+        float("nan")
+    ds.attrs.update({
+        "h2_corrected_g": ds.attrs["h2_consumed_g"] + lam * (target - ds.attrs["soc_final"]),
+        "h2_value_of_soc_g": lam,
+        "soc_step": float(h), "n_soc": int(grid.size), "soc_window": width,
+        "soc_grid_min": float(grid[0]),
+        "soc_grid_max": float(grid[-1]), "p_step_w": float(p[1] - p[0]),
+        "n_power": int(p.size), "p_fc_max_w": float(p[-1]), "dt_s": float(dt),
+        "n_quad": int(n_quad), "terminal_penalty_g_per_soc": kappa,
+        "charge_limit": int(qs.has_charge_limit),
+        "cycle": cycle.name, "cycle_source": cycle.source,
+        "vehicle": getattr(vehicle, "_name", "vehicle"),
+        "fchv_dae_version": __version__,
+        "user_parameters": json.dumps(user, sort_keys=True),
+        "parameter_values": json.dumps({k: float(v) for k, v in sorted(values.items())}),
+        "run_time_s": _time.perf_counter() - t_start, "dp_time_s": t_dp,
+    })
+    return ds
+
+
+class _ExactTerminal(DPResult):
+    """A DP result whose last stage uses the exact terminal cost (not interpolated)."""
+
+    def __init__(self, grid, cost_to_go, terminal):
+        super().__init__(grid, cost_to_go)
+        self._terminal = terminal
+
+    def value(self, k, x):
+        if k == self.n_steps:
+            x = np.asarray(x, float)
+            out = self._terminal(x)
+            return np.where((x >= self.grid[0] - 1e-12) & (x <= self.grid[-1] + 1e-12),
+                            out, np.inf)
+        return super().value(k, x)
+
+
+def _check_reachable(prob, trans, soc0, target, lo, hi, cycle):
+    s_min, s_max, k_fail = reachable(soc0, prob.n_steps, trans, lo, hi)
+    if k_fail is not None:
+        k = k_fail
+        s = float(s_max[k])
+        _, _, p_dis, _ = prob.qs.battery_state(np.array([s]))
+        avail = float(prob.qs.fc_to_bus(prob.qs.p_fc_max) + prob.qs.battery_to_bus(p_dis)[0])
+        raise InfeasibleCycleError(
+            f"{cycle.name} cannot be followed from SOC {soc0:.3f}: at t = {prob.t[k]:.0f} s "
+            f"the motor asks {prob.p_motor_lo[k] / 1e3:.1f} kW of the bus, the stack at full "
+            f"power and the battery at SOC {s:.3f} can give {avail / 1e3:.1f} kW")
+    reach_hi = float(s_max[-1])
+    reach_lo = float(np.nanmin(s_min))
+    if target > reach_hi + 1e-12:
+        raise UnreachableTargetError(
+            f"soc_final = {target:.4f} is not reachable on {cycle.name} from SOC {soc0:.4f}: "
+            f"the reachable final SOC is [{max(reach_lo, lo):.4f}, {reach_hi:.4f}]")
+
+
+def _dataset(prob, res, soc, u, cost, p, i_fc, fc_bus, soc0, target, kappa):
+    n = prob.n_steps
+    pfc = p[u]
+    pb = np.empty(n)
+    pt = np.empty(n)
+    ib = np.empty(n)
+    for k in range(n):
+        a, b, c, _ = prob.flows(k, np.array([soc[k]]), fc_bus[u[k]:u[k] + 1])
+        pb[k], pt[k], ib[k] = a[0, 0], b[0, 0], c[0, 0]
+    p_motor = pb + fc_bus[u]
+    h2 = np.concatenate([[0.0], np.cumsum(cost)])
+    tmid = prob.t[:-1] + prob.h / 2
+    bounds = np.stack([prob.t[:-1], prob.t[1:]], axis=1)
+
+    def per_step(x, units, long):
+        return ("step", x, {"units": units, "long_name": long,
+                            "cell_methods": "step_time: mean"})
+
+    ds = xr.Dataset(
+        {
+            "soc": ("time", soc, {"units": "1", "long_name": "battery state of charge"}),
+            "h2_mass": ("time", h2, {"units": "g", "long_name": "hydrogen consumed "
+                                     "(cumulative)"}),
+            "speed": ("time", prob.speed, {"units": "m/s", "long_name": "drive schedule "
+                                           "speed"}),
+            "p_fc": per_step(pfc, "W", "optimal stack electrical power"),
+            "i_fc": per_step(i_fc[u], "A", "stack current"),
+            "p_batt": per_step(pt, "W", "battery terminal power (> 0 discharging)"),
+            "p_batt_bus": per_step(pb, "W", "battery converter power to the bus"),
+            "i_batt": per_step(ib, "A", "battery current (> 0 discharging)"),
+            "p_motor": per_step(p_motor, "W", "motor electrical power from the bus "
+                                "(regeneration as used)"),
+            "p_wheels": per_step(prob.p_wheels, "W", "power into the wheels' axles"),
+            "step_time_bounds": (("step", "nv"), bounds, {"units": "s"}),
+        },
+        coords={
+            "time": ("time", prob.t, {"units": "s", "long_name": "time", "axis": "T"}),
+            "step_time": ("step", tmid, {"units": "s", "long_name": "middle of the step",
+                                         "bounds": "step_time_bounds"}),
+        },
+    )
+    h2_g = float(h2[-1])
+    dist_km = prob.distance / 1e3
+    ds.attrs.update({
+        "Conventions": "CF-1.8",
+        "title": f"dynamic-programming optimum of the hydrogen consumption on "
+                 f"{prob.cycle.name}",
+        "h2_consumed_g": h2_g,
+        "distance_km": dist_km,
+        "h2_g_per_100km": h2_g / dist_km * 100 if dist_km > 1e-6 else float("nan"),
+        "soc_initial": float(soc0),
+        "soc_final": float(soc[-1]),
+        "soc_target": float(target),
+        "delta_soc": float(soc[-1] - soc0),
+    })
+    return ds
+
+
+def save(ds: xr.Dataset, path) -> None:
+    """Write a result of :func:`optimal` to netCDF atomically."""
+    from ..files import atomic_write
+
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+
+
+def replay(vehicle, cycle, p_fc, params: dict | None = None, dt: float = 1.0,
+           n_quad: int = 2) -> dict:
+    """Run a given stack-power trajectory through the quasi-static model.
+
+    ``p_fc`` is the stack electrical power of every step (one value per step of
+    ``dt`` along the cycle). Returns ``{"h2_g", "soc", "h2_g_step"}``; raises
+    InfeasibleCycleError where the battery cannot close the bus balance.
+    """
+    cycle, _, values = _resolve(vehicle, cycle, params)
+    qs = QuasiStaticFCHV(vehicle, values)
+    prob = Problem(qs, cycle, dt=dt, n_quad=n_quad)
+    prob.battery_grid(np.array([0.0, 1.0]), 1.0)
+    p_fc = np.asarray(p_fc, dtype=float)
+    if p_fc.shape != (prob.n_steps,):
+        raise GridError(f"p_fc has {p_fc.size} values; the cycle has {prob.n_steps} steps "
+                        f"of {dt:g} s")
+    _, mdot = qs.stack_at(p_fc)
+    bus = qs.fc_to_bus(p_fc)
+    soc = np.empty(prob.n_steps + 1)
+    soc[0] = float(values[f"{qs.battery.path}.soc0"])
+    h2 = mdot * 1e3 * prob.h
+    for k in range(prob.n_steps):
+        nxt, c = prob.transition(k, np.array([soc[k]]), bus[k:k + 1], mdot[k:k + 1])
+        if not np.isfinite(c[0, 0]):
+            raise InfeasibleCycleError(f"replay: at t = {prob.t[k]:.1f} s the battery cannot "
+                                       f"close the bus balance with the stack at "
+                                       f"{p_fc[k]:.0f} W")
+        soc[k + 1] = nxt[0, 0]
+    return {"h2_g": float(h2.sum()), "soc": soc, "h2_g_step": h2, "time": prob.t,
+            "p_motor_lo": prob.p_motor_lo, "p_motor_hi": prob.p_motor_hi}
+
+
+__all__ = ["optimal", "replay", "save", "Problem", "interp_uniform"]
