@@ -1,4 +1,4 @@
-"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``."""
+"""Command-line interface: ``fchv simulate | optimal | cycles | params | inspect | study``."""
 
 from __future__ import annotations
 
@@ -81,6 +81,38 @@ def cmd_simulate(a):
     return 0
 
 
+def cmd_optimal(a):
+    from . import vehicles
+    from .optimal import optimal, save
+
+    veh = vehicles.get(a.vehicle)
+    cyc = _cycle(a.cycle)
+    bounds = None
+    if a.soc_min is not None or a.soc_max is not None:
+        if a.soc_min is None or a.soc_max is None:
+            raise FchvError("--soc-min and --soc-max go together (the SOC grid's range)")
+        bounds = (a.soc_min, a.soc_max)
+    ds = optimal(veh, cyc, params=_parse_set(a.set), soc_final=a.soc_final,
+                 soc_step=a.soc_step, p_step=a.p_step, dt=a.dt, soc_bounds=bounds)
+    at = ds.attrs
+    print(f"DP optimum, {a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, "
+          f"{at['distance_km']:.3f} km)")
+    for key, label, unit, fmt in (
+            ("h2_consumed_g", "hydrogen consumed", "g", "{:.3f}"),
+            ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.3f}"),
+            ("h2_g_per_100km", "hydrogen per 100 km", "g/100km", "{:.1f}"),
+            ("soc_initial", "SOC initial", "-", "{:.4f}"),
+            ("soc_final", "SOC final", "-", "{:.4f}"),
+            ("soc_step", "SOC grid step", "-", "{:.2g}"),
+            ("p_step_w", "stack power step", "W", "{:.4g}"),
+            ("run_time_s", "run time", "s", "{:.2f}")):
+        print(f"  {label:<24} {fmt.format(at[key]):>12} {unit}")
+    if a.out:
+        save(ds, a.out)
+        print(f"wrote {a.out}")
+    return 0
+
+
 def cmd_cycles(a):
     from . import cycles
 
@@ -147,6 +179,21 @@ def build_parser():
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
     s.set_defaults(func=cmd_simulate)
+    o = sub.add_parser("optimal", help="dynamic-programming minimum of the hydrogen on a "
+                       "drive cycle (the yardstick of the strategies)")
+    o.add_argument("--cycle", default="NEDC", help="cycle name or CSV path (default NEDC)")
+    o.add_argument("--vehicle", default="paper_fchv")
+    o.add_argument("--out", help="netCDF output path")
+    o.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
+    o.add_argument("--soc-final", type=float, help="lowest final SOC (default: the initial)")
+    o.add_argument("--soc-step", type=float, default=5e-4,
+                   help="SOC grid step (default 0.0005)")
+    o.add_argument("--p-step", type=float, default=50.0,
+                   help="stack power grid step [W] (default 50)")
+    o.add_argument("--dt", type=float, default=1.0, help="time step [s] (default 1)")
+    o.add_argument("--soc-min", type=float, help="SOC grid lower bound (with --soc-max)")
+    o.add_argument("--soc-max", type=float, help="SOC grid upper bound (with --soc-min)")
+    o.set_defaults(func=cmd_optimal)
     c = sub.add_parser("cycles", help="list the drive cycles")
     c.set_defaults(func=cmd_cycles)
     q = sub.add_parser("params", help="list the parameters of a vehicle")

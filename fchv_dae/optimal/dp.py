@@ -68,9 +68,13 @@ def interp_uniform(table: np.ndarray, x0: float, h: float, x) -> np.ndarray:
     pos = np.minimum(np.fmax(pos, 0.0), n - 1 - 1e-12)  # fmax: NaN -> 0
     j = pos.astype(np.intp)
     w = pos - j
-    lo = table[j]
+    lo, hi = table[j], table[j + 1]
     with np.errstate(invalid="ignore"):
-        out = lo + w * (table[j + 1] - lo)
+        out = lo + w * (hi - lo)
+    odd = ~np.isfinite(out)
+    if odd.any():  # next to an infeasible grid value: feasible only on a feasible node
+        wo = w[odd]
+        out[odd] = np.where(wo < 1e-9, lo[odd], np.where(wo > 1 - 1e-9, hi[odd], np.inf))
     out[bad | np.isnan(out)] = np.inf
     return out
 

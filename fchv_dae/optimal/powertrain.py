@@ -113,17 +113,13 @@ class QuasiStaticFCHV:
             raise ModelError("the quasi-static model expects the two wheels of an open "
                              f"differential, found {len(self.wheels)}")
         self.p_fc_max = float(self._stack_max["p_max"]())
+        self.has_charge_limit = "v_max" in self.battery.declarations()
         self._i_fc_hi = self._stack_current_bound()
 
     # ------------------------------------------------------------- parameters
     def value(self, comp, name):
         path = f"{comp.path}.{name}"
         return float(self.values[path]) if path in self.values else float(comp.value(name))
-
-    @property
-    def has_charge_limit(self) -> bool:
-        """True when the battery declares a charge cut-off voltage ``v_max``."""
-        return "v_max" in self.battery.declarations()
 
     # ------------------------------------------------------------------ stack
     def _stack_current_bound(self) -> float:

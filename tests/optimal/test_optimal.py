@@ -1,0 +1,136 @@
+"""The DP optimum on the paper's vehicle: replay, grid convergence, outputs, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import fchv_dae as fd
+from fchv_dae.cli import main
+from fchv_dae.cycles import DriveCycle
+from fchv_dae.errors import GridError, InfeasibleCycleError, ParameterError, \
+    UnreachableTargetError
+from fchv_dae.optimal import replay, save
+
+#: coarse settings for the tests that check behaviour, not accuracy
+FAST = {"soc_step": 1e-3, "p_step": 500.0}
+
+
+@pytest.fixture(scope="module")
+def veh():
+    return fd.vehicles.paper_fchv()
+
+
+@pytest.fixture(scope="module")
+def ece_dp(veh):
+    return fd.optimal(veh, "ECE15")
+
+
+def _step_means(ds, dt=1.0):
+    """Mean stack power of each dt step of the simulator's output (trapezoid)."""
+    t, p = ds.time.values, ds["p_fc"].values
+    edges = np.arange(t[0], t[-1] + 1e-9, dt)
+    cum = np.concatenate([[0.0], np.cumsum(np.diff(t) * (p[1:] + p[:-1]) / 2)])
+    return np.diff(np.interp(edges, t, cum)) / np.diff(edges)
+
+
+@pytest.mark.parametrize("params", [None, {"stack.n_cells": 100, "body.mass": 900}])
+def test_replay_reproduces_the_simulators_hydrogen(veh, params):
+    """The simulator's own stack power through the quasi-static model gives its
+    hydrogen within 0.5 % and its final SOC within 0.001, at default and at
+    changed parameters (a change reaches both models)."""
+    cyc = fd.cycles.get("ECE15")
+    ds = fd.simulate(veh, cyc, params=params, output_step=0.05)
+    r = replay(veh, cyc, _step_means(ds), params=params)
+    assert r["h2_g"] == pytest.approx(ds.attrs["h2_consumed_g"], rel=5e-3)
+    assert r["soc"][-1] == pytest.approx(ds.attrs["soc_final"], abs=1e-3)
+
+
+def test_parameter_change_reaches_the_dp(veh, ece_dp):
+    ds = fd.optimal(veh, "ECE15", params={"stack.n_cells": 100, "body.mass": 900}, **FAST)
+    assert ds.attrs["p_fc_max_w"] == pytest.approx(ece_dp.attrs["p_fc_max_w"] * 100 / 117)
+    vals = json.loads(ds.attrs["parameter_values"])
+    assert vals["body.mass"] == 900 and vals["driver.m_est"] == pytest.approx(911.1111111)
+    # a heavier car on the same trace needs more hydrogen
+    assert ds.attrs["h2_corrected_g"] > ece_dp.attrs["h2_corrected_g"] * 1.1
+
+
+def test_dp_is_charge_sustaining_and_beats_the_hcu(veh, ece_dp):
+    a = ece_dp.attrs
+    assert a["soc_final"] >= a["soc_target"] - 1e-9 and a["soc_final"] < a["soc_target"] + 1e-3
+    sim = fd.simulate(veh, fd.cycles.get("ECE15")).attrs
+    # the HCU's hydrogen corrected to the initial SOC with the DP's value of charge
+    hcu = sim["h2_consumed_g"] - a["h2_value_of_soc_g"] * (sim["soc_final"] - sim["soc_initial"])
+    assert a["h2_consumed_g"] < hcu
+    # the cumulative hydrogen is the sum of the stages, the SOC path starts at soc0
+    assert float(ece_dp["h2_mass"][-1]) == pytest.approx(a["h2_consumed_g"])
+    assert float(ece_dp["soc"][0]) == pytest.approx(0.7)
+    # the bus balance closes at every step: FC + battery converter = motor
+    np.testing.assert_allclose(ece_dp["p_motor"] - ece_dp["p_batt_bus"],
+                               0.95 * ece_dp["p_fc"], atol=1e-6)
+
+
+def test_grid_convergence(veh, ece_dp):
+    """Halving the SOC and power steps changes the hydrogen by < 0.1 %."""
+    fine = fd.optimal(veh, "ECE15", soc_step=2.5e-4, p_step=25.0)
+    assert fine.attrs["h2_corrected_g"] == pytest.approx(ece_dp.attrs["h2_corrected_g"],
+                                                         rel=1e-3)
+
+
+def test_netcdf_output(veh, tmp_path):
+    ds = fd.optimal(veh, "ECE15", **FAST)
+    out = tmp_path / "dp.nc"
+    save(ds, out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dp.nc"]
+    back = xr.open_dataset(out)
+    for name in ("soc", "h2_mass", "p_fc", "p_batt", "p_motor"):
+        assert back[name].attrs["units"] and back[name].attrs["long_name"]
+    assert back.attrs["Conventions"].startswith("CF")
+    for key in ("h2_consumed_g", "h2_corrected_g", "soc_final", "soc_step", "p_step_w",
+                "dt_s", "parameter_values"):
+        assert key in back.attrs
+    back.close()
+
+
+def test_unreachable_final_soc_names_the_reachable_range(veh):
+    short = DriveCycle("short", np.array([0.0, 10.0, 20.0]), np.array([0.0, 5.0, 0.0]),
+                       np.zeros(3))
+    with pytest.raises(UnreachableTargetError, match=r"reachable final SOC is \[0\.6\d+, "
+                                                     r"0\.7[0-4]\d+\]"):
+        fd.optimal(veh, short, soc_final=0.8, **FAST)
+
+
+def test_cycle_the_powertrain_cannot_follow(veh):
+    with pytest.raises(InfeasibleCycleError, match=r"at t = .* s .*more than its envelope"):
+        fd.optimal(veh, "ECE15", params={"motor.t_peak": 30.0}, **FAST)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"soc_step": 0.01}, "soc_step = 0.01 is too coarse"),
+    ({"p_step": 5000.0}, "p_step = 5000 W is too coarse"),
+    ({"soc_step": -1.0}, "soc_step = -1.0 must be a positive"),
+    ({"soc_bounds": (0.75, 0.9)}, "initial SOC = 0.7000 lies outside"),
+    ({"soc_bounds": (0.0, 1.2)}, "must lie inside the battery's range"),
+    ({"dt": 0.0}, "dt = 0.0 must be a positive"),
+])
+def test_bad_grid_settings(veh, kw, match):
+    with pytest.raises(GridError, match=match):
+        fd.optimal(veh, "ECE15", **{**FAST, **kw})
+
+
+def test_bad_parameter_is_the_simulators_error(veh):
+    with pytest.raises(ParameterError, match="unknown parameter"):
+        fd.optimal(veh, "ECE15", params={"stack.ncells": 100}, **FAST)
+
+
+def test_cli_optimal(tmp_path, capsys):
+    out = tmp_path / "dp.nc"
+    assert main(["optimal", "--cycle", "ECE15", "--out", str(out), "--soc-step", "0.001",
+                 "--p-step", "500", "--set", "body.mass=800"]) == 0
+    text = capsys.readouterr().out
+    assert "hydrogen consumed" in text and "wrote" in text
+    with xr.open_dataset(out) as ds:
+        assert json.loads(ds.attrs["user_parameters"]) == {"body.mass": 800.0}
+    assert main(["optimal", "--cycle", "ECE15", "--soc-step", "0.05"]) == 2
+    assert "GridError" in capsys.readouterr().err
