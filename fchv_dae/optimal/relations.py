@@ -15,9 +15,9 @@ How the equations become functions:
 * Parameters are replaced by their values; equations that mention anything
   that is neither known nor an unknown are left out (connector equations,
   controller ports, integrated energies).
-* The rest is causalised: an equation with a single unknown is solved for it
-  (sympy ``solve``, exactly one solution); when none is left, a pair of
-  equations in two unknowns is solved together and ``branch`` picks the root
+* The rest is causalised: an equation linear in its only unknown is solved for
+  it; when none is left, a pair of polynomial equations in two unknowns is
+  solved together (sympy ``solve``) and ``branch`` picks the root
   (for example the battery's ``V = E - R i``, ``P = V i``: the root with
   ``i = 0`` at ``P = 0``, not the one beyond the matched-load fold).
 
@@ -47,19 +47,20 @@ class Relations(dict):
     to :func:`solve_component`; ``rel.expr["i"]`` is its sympy expression.
     """
 
-    def __init__(self, knowns, exprs):
+    def __init__(self, knowns, exprs, funcs, params, values):
         super().__init__()
         self.knowns = list(knowns)
-        self.expr = dict(exprs)
-        syms = [sp.Symbol(f"_k{j}") for j in range(len(knowns))]
-        for name, e in exprs.items():
-            self[name] = _vectorised(sp.lambdify(syms, e, "numpy"))
+        pv = [float(values[p]) for p in params]
+        self.expr = {k: e.xreplace({sp.Symbol(f"_p{j}"): v for j, v in enumerate(pv)})
+                     for k, e in exprs.items()}
+        for name, f in funcs.items():
+            self[name] = _vectorised(f, pv)
 
 
-def _vectorised(f):
+def _vectorised(f, params):
     def g(*args):
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            out = np.asarray(f(*args), dtype=float)
+            out = np.asarray(f(*args, *params), dtype=float)
         shape = np.broadcast_shapes(*(np.shape(a) for a in args))
         return out if out.shape == shape else np.broadcast_to(out, shape).copy()
     g.__wrapped__ = f
@@ -72,14 +73,13 @@ def _sym(comp, local: str) -> sp.Symbol:
     return sp.Symbol(f"{comp.path}.{local}")
 
 
-def parameter_substitution(comp, values: dict) -> dict:
-    """``{symbol: value}`` for every parameter (or constant) of ``comp``."""
+def parameter_values(comp, values: dict) -> dict:
+    """``{path: value}`` for every parameter (or constant) of ``comp``."""
     out = {}
     for name, d in comp.declarations().items():
         if getattr(d, "kind", "") in ("parameter", "constant"):
             path = f"{comp.path}.{name}"
-            val = values[path] if path in values else comp.value(name)
-            out[sp.Symbol(path)] = sp.Float(float(val))
+            out[path] = float(values[path] if path in values else comp.value(name))
     return out
 
 
@@ -94,6 +94,8 @@ def solve_component(comp, values: dict, known: list[str], unknown: list[str],
     values : dict
         Parameter values by path (the vehicle's, user overrides and derived
         parameters included); a parameter missing there takes its declared value.
+        The symbolic solution keeps the parameters as symbols and is cached on
+        the component, so other values cost no new solve.
     known, unknown : list of str
         Local names (``"i"``, ``"der(it)"``, ``"fz.u"``).
     steady : tuple of str
@@ -102,12 +104,23 @@ def solve_component(comp, values: dict, known: list[str], unknown: list[str],
         ``{unknown: (knowns at a reference point, value there)}`` picks the root
         of a two-equation block (the solution closest to that value).
     """
+    vals = parameter_values(comp, values)
+    key = (tuple(known), tuple(unknown), tuple(steady), repr(branch))
+    cache = comp.__dict__.setdefault("_quasi_static_relations", {})
+    if key not in cache:
+        cache[key] = _solve(comp, vals, known, unknown, steady, branch)
+    exprs, funcs, params = cache[key]
+    return Relations(known, exprs, funcs, params, vals)
+
+
+def _solve(comp, vals, known, unknown, steady, branch):
+    """Symbolic solution (parameters kept as symbols) and its lambdified functions."""
+    subs = {sp.Symbol(k): sp.Float(v) for k, v in vals.items()}
     ksyms = [_sym(comp, k) for k in known]
     usyms = {_sym(comp, u): u for u in unknown}
     # the component's own variables may serve as intermediates
     inter = {_sym(comp, n) for n, d in comp.declarations().items()
              if getattr(d, "kind", "") == "variable" and n not in known and n not in unknown}
-    subs = parameter_substitution(comp, values)
     zero = {sp.Symbol(f"der({comp.path}.{s})"): 0 for s in steady}
     solvable = set(usyms) | inter
     allowed = set(ksyms) | solvable | set(subs)
@@ -136,7 +149,13 @@ def solve_component(comp, values: dict, known: list[str], unknown: list[str],
         for _ in range(len(sol)):
             sol[x] = sol[x].xreplace(sol)
     plain = {k: sp.Symbol(f"_k{j}") for j, k in enumerate(ksyms)}
-    return Relations(known, {usyms[s]: sol[s].xreplace(subs).xreplace(plain) for s in usyms})
+    params = sorted({p.name for s in usyms for p in sol[s].free_symbols} & set(vals))
+    plain.update({sp.Symbol(p): sp.Symbol(f"_p{j}") for j, p in enumerate(params)})
+    exprs = {usyms[s]: sol[s].xreplace(plain) for s in usyms}
+    args = [sp.Symbol(f"_k{j}") for j in range(len(known))] + \
+        [sp.Symbol(f"_p{j}") for j in range(len(params))]
+    funcs = {k: sp.lambdify(args, e, "numpy") for k, e in exprs.items()}
+    return exprs, funcs, params
 
 
 def _solve_linear(eqs, pending):

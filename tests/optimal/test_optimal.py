@@ -9,8 +9,12 @@ import xarray as xr
 import fchv_dae as fd
 from fchv_dae.cli import main
 from fchv_dae.cycles import DriveCycle
-from fchv_dae.errors import GridError, InfeasibleCycleError, ParameterError, \
-    UnreachableTargetError
+from fchv_dae.errors import (
+    GridError,
+    InfeasibleCycleError,
+    ParameterError,
+    UnreachableTargetError,
+)
 from fchv_dae.optimal import replay, save
 
 #: coarse settings for the tests that check behaviour, not accuracy
