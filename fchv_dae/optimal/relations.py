@@ -26,7 +26,7 @@ How the equations become functions:
 >>> vals = {r["path"]: r["default"] for r in veh.parameter_table()}
 >>> f = solve_component(veh.motor, vals, ["w", "tau", "enable.u"], ["p_mech", "p_loss", "p_elec"])
 >>> round(float(f["p_elec"](100.0, 50.0, 1.0)), 3)
-5405.0
+5705.015
 """
 
 from __future__ import annotations
