@@ -348,7 +348,9 @@ def _check_reachable(prob, trans, soc0, target, lo, hi, cycle):
             f"the motor asks {prob.p_motor_lo[k] / 1e3:.1f} kW of the bus, the stack at full "
             f"power and the battery at SOC {s:.3f} can give {avail / 1e3:.1f} kW")
     reach_hi = float(s_max[-1])
-    reach_lo = float(np.nanmin(s_min))
+    # the greedy lowest path may end early (battery too empty to go on): then the
+    # lowest SOC it reached bounds the reachable final SOC from below
+    reach_lo = float(s_min[-1]) if np.isfinite(s_min[-1]) else float(np.nanmin(s_min))
     if target > reach_hi + 1e-12:
         raise UnreachableTargetError(
             f"soc_final = {target:.4f} is not reachable on {cycle.name} from SOC {soc0:.4f}: "

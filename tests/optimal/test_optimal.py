@@ -110,6 +110,17 @@ def test_cycle_the_powertrain_cannot_follow(veh):
         fd.optimal(veh, "ECE15", params={"motor.t_peak": 30.0}, **FAST)
 
 
+def test_cycle_beyond_the_sources_power(veh):
+    """1.2 m/s^2 at 100 km/h: within the motor's 35 kW envelope, beyond what the
+    stack at full power plus the battery's discharge capability can deliver."""
+    steep = DriveCycle("steep", np.array([0.0, 40.0, 41.0, 50.0]),
+                       np.array([0.0, 100.0, 104.32, 104.32]) / 3.6, np.zeros(4))
+    with pytest.raises(InfeasibleCycleError, match=r"steep cannot be followed from SOC 0\.700: "
+                                                   r"at t = 40 s the motor asks 3\d\.\d kW of "
+                                                   r"the bus, .* can give 2\d\.\d kW"):
+        fd.optimal(veh, steep, **FAST)
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"soc_step": 0.01}, "soc_step = 0.01 is too coarse"),
     ({"p_step": 5000.0}, "p_step = 5000 W is too coarse"),
@@ -138,3 +149,30 @@ def test_cli_optimal(tmp_path, capsys):
         assert json.loads(ds.attrs["user_parameters"]) == {"body.mass": 800.0}
     assert main(["optimal", "--cycle", "ECE15", "--soc-step", "0.05"]) == 2
     assert "GridError" in capsys.readouterr().err
+
+
+def test_charge_capability_limits_the_regeneration(monkeypatch, ece_dp):
+    """With a charge cut-off voltage v_max the battery never takes more than
+    v_max (v_max - E)/R; the rest of the braking goes to the friction brakes."""
+    from fchv_dae.components.battery import Battery
+    from fchv_dae.core import Parameter
+
+    if "v_max" in Battery.declarations():
+        limited = Battery
+    else:
+        class limited(Battery):  # noqa: N801 - a test double of the battery
+            v_max = Parameter(240.0, "V", "charge cut-off voltage (test)")
+
+    monkeypatch.setattr(fd.vehicles, "Battery", limited)
+    veh = fd.vehicles.paper_fchv()
+    ds = fd.optimal(veh, "ECE15", params={"battery.v_max": 211.0})
+    assert ds.attrs["charge_limit"] == 1
+    from fchv_dae.optimal import QuasiStaticFCHV
+    from fchv_dae.optimal.problem import _resolve
+
+    _, _, values = _resolve(veh, "ECE15", {"battery.v_max": 211.0})
+    _, e, _, p_chg = QuasiStaticFCHV(veh, values).battery_state(ds["soc"].values[:-1])
+    np.testing.assert_allclose(p_chg, np.maximum(211.0 * (211.0 - e) / values["battery.R"], 0))
+    assert np.all(-ds["p_batt"].values <= p_chg + 1e-6)
+    assert np.any(-ds["p_batt"].values > p_chg - 1.0)  # the limit binds somewhere
+    assert ds.attrs["h2_corrected_g"] > ece_dp.attrs["h2_corrected_g"]
