@@ -35,7 +35,7 @@ import xarray as xr
 
 from .. import __version__
 from ..errors import GridError, InfeasibleCycleError, UnreachableTargetError
-from .dp import DPResult, dynamic_programming, interp_uniform, reachable, rollout
+from .dp import DPResult, dynamic_programming, reachable, rollout
 from .powertrain import QuasiStaticFCHV
 
 
@@ -193,7 +193,7 @@ def _soc_grid(soc0, target, step, lo, hi):
 
 def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None = None,
             soc_step: float = 5e-4, p_step: float = 50.0, dt: float = 1.0,
-            soc_bounds: tuple[float, float] | None = None, soc_window: float = 0.1,
+            soc_bounds: tuple[float, float] | None = None, soc_window: float = 0.05,
             n_quad: int = 2) -> xr.Dataset:
     """Minimum-hydrogen operation of ``vehicle`` on ``cycle`` by dynamic programming.
 
@@ -217,10 +217,11 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
         Time step [s] (default 1).
     soc_bounds : (float, float), optional
         SOC range of the grid, inside the battery's range ``battery.soc_min`` to 1.
-        Default: ``soc_window`` either side of the initial and target SOC,
-        widened automatically while the optimum reaches its edge.
+        Default: the SOC range of a coarse solution over the battery's whole
+        range (four times the steps), ``soc_window`` either side, widened
+        automatically while the optimum reaches its edge.
     soc_window : float
-        Half width of the default SOC window (default 0.1).
+        Margin of the default SOC window around the coarse solution (default 0.05).
     n_quad : int
         Gauss-Legendre points per step for the powertrain demand (default 2).
 
@@ -272,16 +273,26 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
     def terminal(s):
         return kappa * np.maximum(target - np.asarray(s, float), 0.0)
 
-    # the SOC window: the given bounds, or +-soc_window around the initial and target
-    # SOCs, widened (doubled) while the optimum comes within two grid steps of an edge
-    # that is not a physical limit
+    # the SOC window: the given bounds, or the SOC range of a coarse solution over the
+    # battery's whole range (4x the steps) +- soc_window, widened (doubled margin) while
+    # the optimum comes within two grid steps of an edge that is not a physical limit
     width = float(soc_window)
     if not (math.isfinite(width) and width > 0):
         raise GridError(f"soc_window = {soc_window} must be a positive fraction")
     t_dp = _time.perf_counter()
+    if soc_bounds is None:
+        sub = np.unique(np.r_[np.arange(0, p.size, 4), p.size - 1])
+        c_step = min(4 * float(soc_step), 0.8 * d_full)
+        grid = _soc_grid(soc0, target, c_step, lo, hi)
+        prob.battery_grid(grid, grid[-1])
+        coarse = dynamic_programming(grid, prob.n_steps, lambda k, x: prob.transition(
+            k, x, fc_bus[sub], mdot[sub]), terminal)
+        s_c = rollout(_ExactTerminal(coarse.grid, coarse.cost_to_go, terminal), soc0,
+                      lambda k, x: prob.transition(k, x, fc_bus[sub], mdot[sub]))[0]
+        span = (min(s_c.min(), soc0, target), max(s_c.max(), soc0, target))
     while True:
         wlo, whi = (lo, hi) if soc_bounds is not None else (
-            max(lo, min(soc0, target) - width), min(hi, max(soc0, target) + width))
+            max(lo, span[0] - width), min(hi, span[1] + width))
         grid = _soc_grid(soc0, target, float(soc_step), wlo, whi)
         prob.battery_grid(grid, grid[-1])  # the window caps the charge (friction brakes)
         res = dynamic_programming(grid, prob.n_steps, trans, terminal)
@@ -454,4 +465,4 @@ def replay(vehicle, cycle, p_fc, params: dict | None = None, dt: float = 1.0,
             "p_motor_lo": prob.p_motor_lo, "p_motor_hi": prob.p_motor_hi}
 
 
-__all__ = ["optimal", "replay", "save", "Problem", "interp_uniform"]
+__all__ = ["Problem", "optimal", "replay", "save"]
