@@ -18,12 +18,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def median_time(fn, n):
-    ts, out = [], None
+    """Median wall time and median CPU time of this process (the machine may be
+    shared: the CPU time is what one core spends) of n calls, and the last result."""
+    ts, cs, out = [], [], None
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), out
+        cs.append(time.process_time() - c0)
+    return statistics.median(ts), statistics.median(cs), out
 
 
 def step_means(ds, dt=1.0):
@@ -43,22 +46,18 @@ def main(quick=False):
     print(f"NEDC first run (compile the vehicle, solve the component relations, DP): "
           f"{time.perf_counter() - t0:.2f} s")
     n = 5
-    med, ds = median_time(lambda: fd.optimal(veh, "NEDC"), n)
-    dps = []
-    for _ in range(3):
-        dps.append(fd.optimal(veh, "NEDC").attrs["dp_time_s"])
-    print(f"NEDC median of {n}: {med:.2f} s (the DP recursion and forward pass alone: "
-          f"{statistics.median(dps):.2f} s; grid {ds.attrs['n_soc']} SOC x "
-          f"{ds.attrs['n_power']} power x {ds.sizes['step']} steps)")
+    med, cpu, ds = median_time(lambda: fd.optimal(veh, "NEDC"), n)
+    print(f"NEDC median of {n}: {med:.2f} s wall, {cpu:.2f} s CPU (fine grid "
+          f"{ds.attrs['n_soc']} SOC x {ds.attrs['n_power']} power x {ds.sizes['step']} "
+          f"steps, after a coarse pass over the whole SOC range)")
     if quick:
         return
     print()
     print(f"{'cycle':<7} {'H2 [g]':>8} {'corr. [g]':>9} {'g/100km':>8} {'SOC end':>8} "
-          f"{'run [s]':>8}  | HCU: {'H2 [g]':>7} {'corr. [g]':>9} {'SOC end':>8} "
+          f"{'CPU [s]':>8}  | HCU: {'H2 [g]':>7} {'corr. [g]':>9} {'SOC end':>8} "
           f"{'gap':>6}")
     for name in ("NEDC", "UDDS", "HWFET", "WLTC3b"):
-        med, ds = median_time(lambda name=name: fd.optimal(veh, name), 1 if name != "NEDC"
-                              else 3)
+        _, med, ds = median_time(lambda name=name: fd.optimal(veh, name), 3)
         a = ds.attrs
         s = fd.simulate(veh, fd.cycles.get(name)).attrs
         hcu_corr = s["h2_consumed_g"] - a["h2_value_of_soc_g"] * (s["soc_final"]
@@ -71,15 +70,15 @@ def main(quick=False):
     print()
     for name in ("ECE15", "NEDC"):
         base = fd.optimal(veh, name)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fine = fd.optimal(veh, name, soc_step=base.attrs["soc_step"] / 2,
                           p_step=base.attrs["p_step_w"] / 2)
-        tf = time.perf_counter() - t0
+        tf = time.process_time() - t0
         for key in ("h2_consumed_g", "h2_corrected_g"):
             d = 100 * (fine.attrs[key] / base.attrs[key] - 1)
             print(f"grid convergence {name} {key}: {base.attrs[key]:.4f} -> "
                   f"{fine.attrs[key]:.4f} g with SOC and power steps halved ({d:+.3f} %)")
-        print(f"  (halved grid: {tf:.1f} s)")
+        print(f"  (halved grid: {tf:.1f} s CPU)")
     print()
     for name in ("ECE15", "NEDC", "UDDS"):
         cyc = fd.cycles.get(name)

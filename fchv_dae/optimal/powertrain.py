@@ -72,6 +72,15 @@ class QuasiStaticFCHV:
     values : dict
         Every parameter value by path (free and derived), e.g. the second
         return value of :func:`fchv_dae.simulation.check_params`.
+
+    Attributes
+    ----------
+    p_fc_max : float
+        The stack's maximum power (its ``p_max`` relation) [W]: the control's upper end.
+    has_charge_limit : bool
+        The battery declares a charge cut-off voltage ``v_max``; its charge
+        capability is then the terminal power at ``V = v_max``,
+        ``v_max (v_max - E)/R``, from the battery's own terminal equations.
     """
 
     def __init__(self, vehicle, values: dict):

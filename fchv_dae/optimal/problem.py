@@ -264,7 +264,9 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
                         f"<= {d_full:.2g}")
     prob.battery_grid(np.array([lo, hi]), hi)
     _check_reachable(prob, trans, soc0, target, lo, hi, cycle)
-    # terminal penalty: 10x the largest hydrogen value of one unit of SOC
+    # terminal penalty: 10x the largest hydrogen value of one unit of SOC (hydrogen per
+    # joule at the bus at the stack's worst point, times the cells' energy per unit SOC
+    # at their highest voltage, over a converter-and-battery path efficiency >= 0.5)
     q_ah = float(qs.battery_state(np.array([0.0]))[0][0])
     e_max = float(np.max(qs.battery_state(np.linspace(lo, hi, 101))[1]))
     worst = float(np.max(mdot[1:] * 1e3 / fc_bus[1:]))  # g/J at the bus

@@ -157,11 +157,8 @@ def test_charge_capability_limits_the_regeneration(monkeypatch, ece_dp):
     from fchv_dae.components.battery import Battery
     from fchv_dae.core import Parameter
 
-    if "v_max" in Battery.declarations():
-        limited = Battery
-    else:
-        class limited(Battery):  # noqa: N801 - a test double of the battery
-            v_max = Parameter(240.0, "V", "charge cut-off voltage (test)")
+    class limited(Battery):  # noqa: N801 - the battery with an unbounded v_max
+        v_max = Parameter(240.0, "V", "charge cut-off voltage (test)")
 
     monkeypatch.setattr(fd.vehicles, "Battery", limited)
     veh = fd.vehicles.paper_fchv()
