@@ -9,6 +9,7 @@ __version__ = "0.1.0"
 try:
     from . import cycles, errors, vehicles
     from .inspect import inspect_model as inspect
+    from .optimal import optimal
     from .simulation import simulate
 except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no traceback
     from .cli import startup_interrupted
@@ -17,4 +18,4 @@ except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no trac
         raise SystemExit(130) from None
     raise
 
-__all__ = ["__version__", "cycles", "errors", "inspect", "simulate", "vehicles"]
+__all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "simulate", "vehicles"]

@@ -128,3 +128,19 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int, message: str = ""):
         super().__init__(message or f"stopped by signal {signum}")
         self.signum = signum
+
+
+class OptimalControlError(FchvError, ValueError):
+    """The optimal-control (dynamic programming) problem cannot be solved as posed."""
+
+
+class InfeasibleCycleError(OptimalControlError):
+    """The powertrain cannot follow the drive cycle (torque, grip or power)."""
+
+
+class UnreachableTargetError(OptimalControlError):
+    """The final SOC asked for lies outside the range the cycle can reach."""
+
+
+class GridError(OptimalControlError):
+    """The DP grid settings are invalid or too coarse for the problem."""
