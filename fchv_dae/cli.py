@@ -1,8 +1,15 @@
-"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``."""
+"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``.
+
+``-q``/``--quiet`` prints errors only; ``-v`` shows the ``fchv_dae`` log (INFO),
+``-vv`` also the solver's own messages (DEBUG, logger ``fchv_dae.solver``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import os
+import re
 import sys
 
 from . import __version__
@@ -34,13 +41,41 @@ def _parse_set(items):
     return out
 
 
-def _cycle(arg):
-    import os
+#: Python argument spellings in library messages -> the CLI option that does the same
+_CLI_SPELLING = [
+    (re.compile(r"\bpass speed_unit='m/s', 'km/h' or 'mph'"),
+     "pass --speed-unit m/s, km/h or mph"),
+    (re.compile(r"\bspeed_unit=('[^']*'|\S+)"), r"--speed-unit \1"),
+    (re.compile(r"\bdrop speed_unit\b"), "drop --speed-unit"),
+    (re.compile(r"\boutput_step = "), "--step "),
+]
 
+
+def for_cli(message: str) -> str:
+    """A library error message with its Python argument names in CLI spelling.
+
+    >>> for_cli("unknown speed_unit='kph'; use one of 'm/s', 'km/h', 'mph'")
+    "unknown --speed-unit 'kph'; use one of 'm/s', 'km/h', 'mph'"
+    """
+    for pattern, repl in _CLI_SPELLING:
+        message = pattern.sub(repl, message)
+    return message
+
+
+_QUIET = False
+
+
+def say(*args, **kwargs) -> None:
+    """print() unless ``--quiet``."""
+    if not _QUIET:
+        print(*args, **kwargs)
+
+
+def _cycle(arg, speed_unit=None):
     from . import cycles
 
     if os.path.exists(arg) or arg.lower().endswith(".csv"):
-        return cycles.from_csv(arg)
+        return cycles.from_csv(arg, speed_unit=speed_unit)
     return cycles.get(arg)
 
 
@@ -50,7 +85,7 @@ def cmd_simulate(a):
     from .errors import SimulationError
 
     veh = vehicles.get(a.vehicle)
-    cyc = _cycle(a.cycle)
+    cyc = _cycle(a.cycle, a.speed_unit)
     try:
         ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
     except SimulationError as exc:
@@ -64,20 +99,20 @@ def cmd_simulate(a):
             print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
                   f"there is in {keep}", file=sys.stderr)
         raise
-    print(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
+    say(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]
-        print(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
-    print("  time per mode [s]:      " + ", ".join(
+        say(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
+    say("  time per mode [s]:      " + ", ".join(
         f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
     if a.out:
         save_netcdf(ds, a.out)
-        print(f"wrote {a.out}")
+        say(f"wrote {a.out}")
     if a.plot:
-        from .plot import plot_simulation
+        from .plot import plot
 
-        plot_simulation(ds, a.plot)
-        print(f"wrote {a.plot}")
+        plot(ds, path=a.plot)
+        say(f"wrote {a.plot}")
     return 0
 
 
@@ -93,12 +128,21 @@ def cmd_cycles(a):
 
 def cmd_params(a):
     from . import vehicles
+    from .errors import ParameterError
+    from .paramdoc import parameter_markdown, parameter_text
 
-    rows = vehicles.get(a.vehicle).parameter_table()
-    for r in rows:
-        if a.filter and a.filter not in r["path"]:
-            continue
-        print(f"{r['path']:<28} {r['default']:>14.6g} {r['unit']:<14} {r['description']}")
+    veh = vehicles.get(a.vehicle)
+    rows = veh.parameter_table()
+    if a.filter:
+        needle = a.filter.lower()
+        rows = [r for r in rows if needle in r["path"].lower()]
+        if not rows:
+            raise ParameterError(f"--filter {a.filter!r} matches no parameter of {a.vehicle}; "
+                                 "try a component name (fchv params --filter battery)")
+    if a.format == "markdown":
+        print(parameter_markdown(rows, a.vehicle), end="")
+    else:
+        print(parameter_text(rows), end="")
     return 0
 
 
@@ -108,8 +152,8 @@ def cmd_inspect(a):
     rep = inspect_model(a.model, component=a.component, mode=a.mode)
     print(rep.render(a.format))
     if a.plot:
-        rep.plot_incidence(a.plot)
-        print(f"wrote {a.plot}")
+        rep.plot_incidence(path=a.plot)
+        say(f"wrote {a.plot}")
     return 0
 
 
@@ -123,21 +167,33 @@ def cmd_study(a):
         out = a.out or Path(a.file).with_suffix(".nc").name
         ds = study.run_study(spec, out, workers=a.workers, scheduler=a.scheduler,
                              restart=a.restart, retry_failed=a.retry_failed,
-                             progress=not a.no_progress)
-        print(study.summary_text(ds))
-        print(f"wrote {out}")
+                             progress=not (a.no_progress or _QUIET))
+        say(study.summary_text(ds))
+        say(f"wrote {out}")
     elif a.action == "show":
         print(study.summary_text(study.load_archive(a.file)))
     else:
         out = a.out or a.file.rsplit(".", 1)[0] + ".png"
         study.plot_study(study.load_archive(a.file), out)
-        print(f"wrote {out}")
+        say(f"wrote {out}")
     return 0
+
+
+def _verbosity_options(parser, top: bool) -> None:
+    # on the main parser and on every subcommand (``fchv -q simulate`` and
+    # ``fchv simulate -q``); SUPPRESS keeps a subcommand from resetting the main value
+    kw = {} if top else {"default": argparse.SUPPRESS}
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_true", help="print errors only", **kw)
+    g.add_argument("-v", "--verbose", action="count",
+                   help="show progress messages (-vv: also the solver's own diagnostics)",
+                   **({"default": 0} if top else kw))
 
 
 def build_parser():
     p = argparse.ArgumentParser(prog="fchv", description="fuel-cell hybrid vehicle DAE toolkit")
     p.add_argument("--version", action="version", version=f"fchv-dae {__version__}")
+    _verbosity_options(p, top=True)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="simulate a vehicle over a drive cycle")
     s.add_argument("--cycle", default="NEDC", help="cycle name or CSV path (default NEDC)")
@@ -146,12 +202,16 @@ def build_parser():
     s.add_argument("--plot", help="PNG figure path")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
+    s.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],
+                   help="speed unit of a CSV cycle whose header does not state it")
     s.set_defaults(func=cmd_simulate)
     c = sub.add_parser("cycles", help="list the drive cycles")
     c.set_defaults(func=cmd_cycles)
     q = sub.add_parser("params", help="list the parameters of a vehicle")
     q.add_argument("--vehicle", default="paper_fchv")
-    q.add_argument("--filter", help="substring of the path")
+    q.add_argument("--filter", help="substring of the path (any case)")
+    q.add_argument("--format", choices=["text", "markdown"], default="text",
+                   help="markdown: the parameter reference (docs/parameters.md)")
     q.set_defaults(func=cmd_params)
     i = sub.add_parser("inspect", help="equations, variables and structure of a model")
     i.add_argument("model", nargs="?", default="paper_fchv")
@@ -174,16 +234,45 @@ def build_parser():
                     help="when resuming, run the failed runs again (run)")
     st.add_argument("--no-progress", action="store_true", help="no progress bar (run)")
     st.set_defaults(func=cmd_study)
+    for sp_ in (s, c, q, i, st):
+        _verbosity_options(sp_, top=False)
     return p
 
 
+def _configure_logging(quiet: bool, verbose: int):
+    """A stderr handler on the ``fchv_dae`` logger for this command (removed after)."""
+    level = (logging.ERROR if quiet else logging.WARNING if not verbose
+             else logging.INFO if verbose == 1 else logging.DEBUG)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+    log = logging.getLogger("fchv_dae")
+    log.addHandler(handler)
+    old_level = log.level
+    log.setLevel(level)
+    return log, handler, old_level
+
+
 def main(argv=None) -> int:
+    global _QUIET
     args = build_parser().parse_args(argv)
+    _QUIET = bool(args.quiet)
+    log, handler, old_level = _configure_logging(args.quiet, args.verbose or 0)
     try:
         return args.func(args)
     except FchvError as exc:
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"error: {type(exc).__name__}: {for_cli(str(exc))}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (``fchv params | head``): stop quietly, as cat does;
+        # stdout is pointed at devnull so the interpreter's final flush cannot fail
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 141  # 128 + SIGPIPE, the shell's code for a process killed by it
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+        _QUIET = False
 
 
 if __name__ == "__main__":

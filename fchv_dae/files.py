@@ -1,11 +1,18 @@
 """Atomic file writing: no interrupted write ever leaves a truncated file under
 the requested name, and a good file it would replace stays until the new one is
-complete."""
+complete.
+
+Permissions: a new file gets the mode of any file ``open()`` would create
+(0666 less the umask: 0644 under the usual 022), a replaced file keeps its
+mode. (``tempfile.mkstemp`` would create 0600, ignoring the umask, and
+``os.replace`` keeps that mode.)
+"""
 
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
+import stat
 from collections.abc import Callable
 
 
@@ -21,8 +28,7 @@ def atomic_write(path, write: Callable[[str], object], fsync: bool = False) -> N
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     root, ext = os.path.splitext(os.path.basename(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{root}.", suffix=f".tmp{ext}", dir=folder)
-    os.close(fd)
+    tmp = _new_file(folder, f".{root}.", f".tmp{ext}", _mode_for(path))
     try:
         write(tmp)
         if fsync:
@@ -34,6 +40,33 @@ def atomic_write(path, write: Callable[[str], object], fsync: bool = False) -> N
         raise
     if fsync:
         _fsync_dir(folder)
+
+
+def _mode_for(path: str) -> int:
+    """Permission bits for the file written to ``path``: those of the file it
+    replaces, else 0666 (the kernel then applies the umask at creation)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return 0o666
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else 0o666
+
+
+def _new_file(folder: str, prefix: str, suffix: str, mode: int) -> str:
+    """Create a new empty file with a unique name in ``folder``; returns its path."""
+    for _ in range(100):
+        tmp = os.path.join(folder, f"{prefix}{secrets.token_hex(4)}{suffix}")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        try:
+            if mode != 0o666:
+                os.fchmod(fd, mode)  # keep the replaced file's mode
+        finally:
+            os.close(fd)
+        return tmp
+    raise FileExistsError(f"no free temporary name in {folder}")  # pragma: no cover
 
 
 def _fsync_file(path: str) -> None:

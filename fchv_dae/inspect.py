@@ -12,6 +12,7 @@ import sympy as sp
 
 from .core import flatten
 from .core.flatten import FlatSystem
+from .errors import ParameterError
 
 
 def path_latex(name: str) -> str:
@@ -36,20 +37,50 @@ class Report:
         self.mode = mode
         self._eqs = list(flat.original_equations)
         if mode is not None:
-            from .hcu import MODE_LABELS
-
-            key = mode if mode in MODE_LABELS else mode.capitalize()
-            if key not in MODE_LABELS:
-                raise ValueError(f"unknown mode {mode!r}; modes: {', '.join(MODE_LABELS)}")
-            rep = {sp.Symbol(n): MODE_LABELS[key] for n in flat.discretes
-                   if n.endswith(".mode")}
+            rep = self._mode_values(mode)
             self._eqs = [type(e)(sp.piecewise_fold(e.lhs.xreplace(rep)),
                                  sp.piecewise_fold(e.rhs.xreplace(rep)), e.origin)
                          for e in self._eqs]
         if component:
+            self._check_component(component)
             self._eqs = [e for e in self._eqs if e.origin == component
                          or e.origin.startswith(component + ".")
                          or (e.origin.startswith("connect(") and component in e.origin)]
+
+    def _mode_values(self, mode: str) -> dict:
+        """``{discrete symbol: value}`` of the labelled discrete variables that have
+        a label ``mode`` (any case): the labels come from the model itself."""
+        labelled = {n: self.flat.info[n].labels for n in self.flat.discretes
+                    if self.flat.info[n].labels}
+        rep = {}
+        for n, labels in labelled.items():
+            for value, label in labels.items():
+                if str(label).lower() == str(mode).lower():
+                    rep[sp.Symbol(n)] = value
+        if not rep:
+            import difflib
+
+            known = [str(lab) for labels in labelled.values() for lab in labels.values()]
+            if not known:
+                raise ParameterError(f"--mode {mode}: model {self.flat.name} has no labelled "
+                                     "modes; inspect it without --mode")
+            close = difflib.get_close_matches(str(mode), known, n=1)
+            raise ParameterError(f"unknown mode {mode!r}"
+                                 + (f"; did you mean {close[0]}?" if close else "")
+                                 + f" (modes: {', '.join(known)})")
+        return rep
+
+    def _check_component(self, component: str) -> None:
+        paths = set(self.flat.component_paths)
+        if component in paths:
+            return
+        import difflib
+
+        close = difflib.get_close_matches(component, sorted(paths), n=3)
+        top = sorted({p.split(".")[0] for p in paths if p})
+        raise ParameterError(f"unknown component {component!r}"
+                             + (f"; did you mean {', '.join(close)}?" if close else "")
+                             + f" (components: {', '.join(top)})")
 
     # data ---------------------------------------------------------------
     def equations(self):

@@ -101,6 +101,12 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     if not (np.isfinite(output_step) and output_step > 0):
         raise ParameterError(f"output_step = {output_step} must be a positive number of "
                              "seconds")
+    import logging
+    import time as _time
+
+    log = logging.getLogger("fchv_dae")
+    log.info("simulating %s on %s", getattr(vehicle, "_name", "vehicle"), cycle.name)
+    started = _time.perf_counter()
     model = cached_model(vehicle, options or VEHICLE_OPTIONS)
     p, pv = check_params(model, params)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
@@ -117,6 +123,10 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
         ds["wheel_r.tau_brake"] * ds["wheel_r.w"]
     extra["p_friction_brake"].attrs.update(units="W", long_name="friction braking power")
     ds = ds.assign(extra)  # one merge: item-by-item assignment re-merges every time
+    # the friendly variables first (ncdump, Panoply and ``print(ds)`` list in order)
+    ds = ds[list(extra) + [n for n in ds.data_vars if n not in extra]]
+    log.info("%s: %d events, %.2f s", cycle.name, ds.attrs.get("n_events", 0),
+             _time.perf_counter() - started)
     metrics = compute_metrics(ds, pv)
     ds.attrs.update(metrics)
     ds.attrs.update({

@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ParameterError, SimulationError, TerminalEventError
+from ..log import solver_logger, solver_output
 from .flatten import FlatSystem, der_symbol
 from .sym2casadi import SympyToCasadi
 from .symbols import time as TIME
@@ -156,7 +157,8 @@ class CompiledModel:
                  "calc_ic": True, "suppress_algebraic": True,
                  "print_stats": False,
                  # SUNDIALS warnings off; IDACalcIC's line-search failures are handled
-                 # by the fallback below, but CasADi still prints their message
+                 # by the fallback below, and the message CasADi prints anyway goes to
+                 # the fchv_dae.solver log (fchv_dae.log.solver_output)
                  "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
@@ -350,14 +352,18 @@ class CompiledModel:
     def _integrate(self, x, zz, p, d, u0, du, t0, h):
         P = np.concatenate([p, d, u0, du, [t0, h]])
         try:
-            r = self.integrator(x0=x, z0=zz, p=P)
+            with solver_output():  # SUNDIALS' own messages go to the fchv_dae.solver log
+                r = self.integrator(x0=x, z0=zz, p=P)
         except RuntimeError as exc:
             if "IDACalcIC" not in str(exc):
                 raise
+            solver_logger.debug("t = %.9g s: IDACalcIC failed (%s); step taken without it",
+                                t0, str(exc).splitlines()[-1])
             if self._integrator_noic is None:
                 self._integrator_noic = ca.integrator("dae_noic", "idas", self._dae, 0.0, 1.0,
                                                       dict(self._iopts, calc_ic=False))
-            r = self._integrator_noic(x0=x, z0=zz, p=P)
+            with solver_output():
+                r = self._integrator_noic(x0=x, z0=zz, p=P)
         return np.array(r["xf"]).ravel(), (np.array(r["zf"]).ravel() if self.z_names
                                             else zz)
 
@@ -369,7 +375,8 @@ class CompiledModel:
             integ = ca.integrator(f"dae_grid{k}", "idas", self._dae, 0.0, grid, self._iopts)
             self._grid_integrators[k] = integ
         P = np.concatenate([p, d, u0, du, [t0, h]])
-        r = integ(x0=x, z0=zz, p=P)
+        with solver_output():
+            r = integ(x0=x, z0=zz, p=P)
         X = np.array(r["xf"]).reshape(len(x), k)
         Z = np.array(r["zf"]).reshape(len(zz), k) if self.z_names else np.zeros((0, k))
         return X, Z

@@ -6,6 +6,12 @@ One data variable per model variable over the ``time`` coordinate (attrs
 the event log over an ``event`` dimension (time, guard, from-mode, to-mode,
 changes) and provenance attributes. Everything is netCDF-serialisable:
 ``ds.to_netcdf(path)`` and ``xarray.open_dataset(path)`` round-trip exactly.
+
+CF-1.8: global ``Conventions``, ``title``, ``history`` and ``date_created``;
+``units`` and ``long_name`` on every numeric variable (``"1"`` for dimensionless
+ones, as CF asks). A signal connector's variable (``body.speed_out.u``) is
+declared without a unit; it takes the unit of the physical variable it is an
+alias of (``body.v``, m/s) when that is unambiguous.
 """
 
 from __future__ import annotations
@@ -21,6 +27,68 @@ from ..files import atomic_write
 
 def _cf_units(unit: str) -> str:
     return "1" if unit in ("", "1", "-") else unit
+
+
+def alias_units(flat) -> dict[str, str]:
+    """Units of dimensionless-declared variables taken from their alias class.
+
+    Variables joined by an alias ``a = b`` or ``a = -b`` are one physical
+    quantity; a member declared with unit ``"1"`` (a signal connector's ``u``)
+    gets the unit of the other members when they agree on exactly one unit.
+    """
+    parent: dict[str, str] = {}
+
+    def find(n):
+        while parent.get(n, n) != n:
+            n = parent[n]
+        return n
+
+    for name, expr in flat.aliases.items():
+        syms = list(getattr(expr, "free_symbols", ()))
+        if len(syms) == 1 and (expr == syms[0] or expr == -syms[0]):
+            a, b = find(name), find(syms[0].name)
+            if a != b:
+                parent[a] = b
+    members: dict[str, list[str]] = {}
+    for n in list(parent) + [v for v in parent.values()]:
+        members.setdefault(find(n), []).append(n)
+    out = {}
+    for group in members.values():
+        units = {_cf_units(flat.info[n].unit) for n in group if n in flat.info} - {"1"}
+        if len(units) == 1:
+            (unit,) = units
+            out.update({n: unit for n in group if n in flat.info
+                        and _cf_units(flat.info[n].unit) == "1"})
+    return out
+
+
+def utc_now() -> str:
+    """ISO 8601 UTC time to the second (CF ``date_created``, ``history``)."""
+    import datetime as _dt
+
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def cf_complete(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with ``units`` and ``long_name`` on every numeric variable and the
+    CF-1.8 global attributes (``Conventions``, ``history``, ``date_created``).
+
+    Missing ``long_name`` falls back to the variable's name, missing ``units`` on
+    a numeric variable to ``"1"`` only when it is an integer (flags, counts);
+    a float variable without units keeps none rather than a wrong one.
+    """
+    for name, var in ds.variables.items():
+        if var.dtype.kind not in "fiub":
+            var.attrs.setdefault("long_name", str(name))
+            continue
+        var.attrs.setdefault("long_name", str(name))
+        if "units" not in var.attrs and var.dtype.kind in "iub":
+            var.attrs["units"] = "1"
+    now = utc_now()
+    ds.attrs.setdefault("Conventions", "CF-1.8")
+    ds.attrs.setdefault("date_created", now)
+    ds.attrs.setdefault("history", f"{now} created by fchv-dae {__version__}")
+    return ds
 
 
 def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
@@ -47,14 +115,15 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
         out = np.zeros((len(model.out_names), 0))
         D = np.zeros((len(model.d_names), 0))
         U = np.zeros((len(model.u_names), 0))
+    units_of = alias_units(flat)
     for k, name in enumerate(model.out_names):
         info = flat.info[name]
-        data[name] = ("time", out[k], {"units": _cf_units(info.unit),
+        data[name] = ("time", out[k], {"units": units_of.get(name, _cf_units(info.unit)),
                                        "long_name": info.description or name,
                                        "kind": info.kind})
     for k, name in enumerate(model.d_names):
         info = flat.info[name]
-        a = {"long_name": info.description or name, "kind": "discrete"}
+        a = {"units": "1", "long_name": info.description or name, "kind": "discrete"}
         if info.labels:
             keys = sorted(info.labels)
             a["flag_values"] = np.array(keys, dtype=np.int32)
@@ -76,9 +145,12 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
     data["event_changes"] = ("event", np.array([e["changes"] for e in log], dtype=object),
                              {"long_name": "discrete variables changed (name:old->new)"})
     ds = xr.Dataset(data, coords=coords)
+    now = utc_now()
     ds.attrs.update({
         "title": f"fchv-dae simulation of {flat.name}",
         "Conventions": "CF-1.8",
+        "date_created": now,
+        "history": f"{now} simulated by fchv-dae {__version__} (CasADi IDAS)",
         "model": flat.name,
         "fchv_dae_version": __version__,
         "solver": "CasADi IDAS with located zero-crossing events",
@@ -87,7 +159,10 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
         "parameters": json.dumps(_all_parameters(model, p), sort_keys=True),
         "n_events": ne,
         "n_states": len(model.x_names),
-        "n_algebraics": len(model.z_names),
+        # every algebraic unknown of the flattened DAE (after alias elimination);
+        # most are computed explicitly, the rest IDAS solves for
+        "n_algebraics": len(flat.algebraics),
+        "n_solver_algebraics": len(model.z_names),
     })
     ds.attrs.update(attrs)
     return ds
@@ -99,9 +174,32 @@ def _casadi_version() -> str:
     return casadi.__version__
 
 
-def save_netcdf(ds: xr.Dataset, path) -> None:
-    """Write ``ds`` to ``path`` atomically (temporary file, then rename)."""
-    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+#: zlib level of :func:`save_netcdf`. Measured on an NEDC result (214 variables x
+#: 1181 times): uncompressed 2.35 MB written in 0.16 s; level 1 1.52 MB in 0.21 s;
+#: level 4 1.51 MB, level 9 1.50 MB (slower, no smaller); reading is 0.07 s either
+#: way. Float results compress little (noisy low bits); constant and integer
+#: variables compress well.
+COMPRESSION_LEVEL = 1
+
+
+def netcdf_encoding(ds: xr.Dataset, compress: bool = True) -> dict:
+    """Per-variable netCDF4 encoding: zlib (with byte shuffle) on numeric data."""
+    if not compress:
+        return {}
+    return {name: {"zlib": True, "complevel": COMPRESSION_LEVEL, "shuffle": True}
+            for name, var in ds.data_vars.items()
+            if var.dtype.kind in "fiu" and var.ndim > 0}
+
+
+def save_netcdf(ds: xr.Dataset, path, compress: bool = True) -> None:
+    """Write ``ds`` to ``path`` atomically (temporary file, then rename).
+
+    CF attributes are completed first (:func:`cf_complete`); ``compress`` stores
+    numeric variables zlib-compressed (lossless; see :data:`COMPRESSION_LEVEL`).
+    """
+    ds = cf_complete(ds.copy(deep=False))
+    enc = netcdf_encoding(ds, compress)
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc))
 
 
 def _all_parameters(model, p) -> dict[str, float]:

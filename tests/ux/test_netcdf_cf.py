@@ -1,0 +1,77 @@
+"""Conventional netCDF (issue #15, item 6): CF-1.8 global attributes, units and
+long_name on every numeric variable, the right n_algebraics, signal aliases in
+their physical unit, friendly variables first, compressed files."""
+
+import datetime as dt
+import os
+
+import pytest
+import xarray as xr
+
+import fchv_dae as fd
+from fchv_dae.core import save_netcdf
+
+
+@pytest.fixture(scope="module")
+def ece(tmp_path_factory):
+    ds = fd.simulate(fd.vehicles.paper_fchv(), "ECE15")
+    path = tmp_path_factory.mktemp("cf") / "ece.nc"
+    save_netcdf(ds, path)
+    with xr.open_dataset(path) as back:
+        back.load()
+    return ds, back, path
+
+
+def test_global_cf_attributes(ece):
+    _, back, _ = ece
+    assert back.attrs["Conventions"] == "CF-1.8"
+    created = dt.datetime.strptime(back.attrs["date_created"], "%Y-%m-%dT%H:%M:%SZ")
+    assert abs((dt.datetime.now(dt.UTC).replace(tzinfo=None) - created).total_seconds()) < 3600
+    assert "fchv-dae" in back.attrs["history"] and back.attrs["title"]
+
+
+def test_units_and_long_name_on_every_numeric_variable(ece):
+    _, back, _ = ece
+    missing = [n for n, v in back.variables.items()
+               if v.dtype.kind in "fiu" and not ({"units", "long_name"} <= set(v.attrs))]
+    assert missing == []
+    assert all("long_name" in v.attrs for v in back.variables.values())
+
+
+def test_n_algebraics_counts_every_algebraic_unknown(ece):
+    ds, _, _ = ece
+    counts = fd.inspect(fd.vehicles.paper_fchv()).counts()
+    assert ds.attrs["n_algebraics"] == counts["algebraics"] == 68
+    assert ds.attrs["n_states"] == counts["states"]
+    assert 0 < ds.attrs["n_solver_algebraics"] < ds.attrs["n_algebraics"]
+
+
+@pytest.mark.parametrize("name, unit", [("body.speed_out.u", "m/s"), ("hcu.speed.u", "m/s"),
+                                        ("motor.p_elec_out.u", "W"), ("motor.w_out.u", "rad/s"),
+                                        ("hcu.tau_ref_out.u", "N*m"), ("hcu.soc.u", "1")])
+def test_signal_aliases_carry_the_physical_unit(ece, name, unit):
+    assert ece[1][name].attrs["units"] == unit
+
+
+def test_friendly_variables_come_first(ece):
+    ds, back, _ = ece
+    first = list(back.data_vars)[:15]
+    assert first[:4] == ["speed", "speed_ref", "ap", "mode"]
+    assert "p_friction_brake" in first and "h2_mass" in first
+
+
+def test_compression_is_on_and_lossless(ece, tmp_path):
+    ds, back, _ = ece
+    assert back["speed"].encoding.get("zlib") is True
+    xr.testing.assert_equal(back["p_fc"], ds["p_fc"])
+    # a long result shrinks (the ECE15 file is mostly fixed metadata): 3600 samples of
+    # a parameter-like constant and of a staircase, like many model variables
+    import numpy as np
+
+    t = np.arange(3600.0)
+    long = xr.Dataset({"c": ("time", np.full(t.size, 0.7), {"units": "1"}),
+                       "s": ("time", np.floor(t / 60.0), {"units": "1"})},
+                      coords={"time": ("time", t, {"units": "s"})})
+    save_netcdf(long, tmp_path / "z.nc")
+    save_netcdf(long, tmp_path / "plain.nc", compress=False)
+    assert os.path.getsize(tmp_path / "z.nc") < 0.5 * os.path.getsize(tmp_path / "plain.nc")
