@@ -240,27 +240,64 @@ class Report:
     def _repr_markdown_(self):
         return self.to_markdown()
 
-    def plot_incidence(self, path) -> None:
-        """Incidence matrix (equations in BLT order x unknowns) as a PNG."""
-        import matplotlib
+    def plot_incidence(self, path=None, max_label: int = 48):
+        """Incidence matrix (equations in BLT order x unknowns in matched order)
+        with the equations' and unknowns' names; algebraic loops (BLT blocks of
+        more than one equation) are boxed in red. Returns the matplotlib Figure
+        and, with ``path``, also writes it there (atomically).
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        Equations are labelled ``[component] text`` (cut to ``max_label``
+        characters); a model that is not square shows its unmatched equations
+        last and its unmatched unknowns on the right.
+        """
         import numpy as np
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Rectangle
 
         st = self.flat.structure
+        eqs = self.flat.equations
         m = st.incidence_matrix()
-        order = [i for b in st.blocks for i in b] or list(range(m.shape[0]))
-        cols = [st.matching.get(i, i) for i in order]
-        fig, ax = plt.subplots(figsize=(8, 8))
-        ax.spy(m[np.ix_(order, cols)], markersize=2)
-        ax.set_title(f"{self.flat.name}: incidence in BLT order ({m.shape[0]} equations)")
+        n_eq, n_unk = m.shape
+        order = [i for b in st.blocks for i in b]
+        order += [i for i in range(n_eq) if i not in set(order)]
+        cols = [st.matching[i] for i in order if i in st.matching]
+        cols += [k for k in range(n_unk) if k not in set(cols)]
+
+        def short(text):
+            return text if len(text) <= max_label else text[:max_label - 3] + "..."
+
+        ylabels = [short(f"[{eqs[i].origin}] {eqs[i].text()}") for i in order]
+        xlabels = [st.unknowns[k] for k in cols]
+        size = max(6.0, 0.13 * max(n_eq, n_unk) + 3.5)
+        fig = Figure(figsize=(size + 2.5, size + 1.5), layout="constrained")
+        ax = fig.subplots()
+        ax.spy(m[np.ix_(order, cols)], markersize=max(1.5, 120.0 / max(n_eq, n_unk, 1)),
+               color="C0")
+        ax.set_xticks(range(len(cols)), xlabels, rotation=90, fontsize=5)
+        ax.set_yticks(range(len(order)), ylabels, fontsize=5)
+        ax.tick_params(axis="x", top=True, labeltop=True, bottom=False, labelbottom=False)
+        pos = 0
+        n_loops = 0
+        for b in st.blocks:
+            if len(b) > 1:
+                n_loops += 1
+                ax.add_patch(Rectangle((pos - 0.5, pos - 0.5), len(b), len(b), fill=False,
+                                       edgecolor="C3", lw=1.2))
+                ax.annotate(f"loop of {len(b)}", (pos + len(b) - 0.5, pos - 0.5),
+                            xytext=(4, 0), textcoords="offset points", color="C3",
+                            fontsize=7, va="top")
+            pos += len(b)
+        loops = f"{n_loops} algebraic loop{'s' if n_loops != 1 else ''} (red)" if n_loops \
+            else "no algebraic loop"
+        ax.set_title(f"{self.flat.name}: incidence in BLT order, {n_eq} equations x "
+                     f"{n_unk} unknowns; {loops}", fontsize=9)
         ax.set_xlabel("unknowns (matched order)")
         ax.set_ylabel("equations (BLT order)")
-        from .plot import save_figure
+        if path is not None:
+            from .plot import save_figure
 
-        save_figure(fig, path, dpi=100)
-        plt.close(fig)
+            save_figure(fig, path, dpi=130)
+        return fig
 
 
 def inspect_model(model="paper_fchv", component: str | None = None,
