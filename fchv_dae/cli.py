@@ -1,4 +1,5 @@
-"""Command-line interface: ``fchv simulate | cycles | params | inspect | study``.
+"""Command-line interface: ``fchv simulate | cycles | controllers | params | inspect |
+study``.
 
 ``-q``/``--quiet`` prints errors only; ``-v`` shows the ``fchv_dae`` log (INFO),
 ``-vv`` also the solver's own messages (DEBUG, logger ``fchv_dae.solver``).
@@ -19,6 +20,7 @@ HEADLINE = [
     ("h2_consumed_g", "hydrogen consumed", "g", "{:.2f}"),
     ("h2_g_per_100km", "hydrogen per 100 km", "g/100km", "{:.1f}"),
     ("distance_km", "distance", "km", "{:.3f}"),
+    ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.2f}"),
     ("soc_initial", "SOC initial", "-", "{:.4f}"),
     ("soc_final", "SOC final", "-", "{:.4f}"),
     ("trace_rmse_kmh", "trace RMSE", "km/h", "{:.3g}"),
@@ -84,7 +86,7 @@ def cmd_simulate(a):
     from .core import save_netcdf
     from .errors import SimulationError
 
-    veh = vehicles.get(a.vehicle)
+    veh = vehicles.get(a.vehicle, controller=a.controller)
     cyc = _cycle(a.cycle, a.speed_unit)
     try:
         ds = simulate(veh, cyc, params=_parse_set(a.set), output_step=a.step)
@@ -99,7 +101,8 @@ def cmd_simulate(a):
             print(f"simulation stopped at t = {exc.time:.6g} s; what was computed up to "
                   f"there is in {keep}", file=sys.stderr)
         raise
-    say(f"{a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, {cyc.distance_km:.3f} km)")
+    say(f"{a.vehicle} ({a.controller}) on {cyc.name} ({cyc.duration:.0f} s, "
+        f"{cyc.distance_km:.3f} km)")
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]
         say(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
@@ -126,12 +129,21 @@ def cmd_cycles(a):
     return 0
 
 
+def cmd_controllers(a):
+    from . import hcu
+
+    print(f"{'name':<8} {'class':<20} summary")
+    for name, cls, summary in hcu.describe():
+        print(f"{name:<8} {cls:<20} {summary}")
+    return 0
+
+
 def cmd_params(a):
     from . import vehicles
     from .errors import ParameterError
     from .paramdoc import parameter_markdown, parameter_text
 
-    veh = vehicles.get(a.vehicle)
+    veh = vehicles.get(a.vehicle, controller=a.controller)
     rows = veh.parameter_table()
     if a.filter:
         needle = a.filter.lower()
@@ -149,7 +161,8 @@ def cmd_params(a):
 def cmd_inspect(a):
     from .inspect import inspect_model
 
-    rep = inspect_model(a.model, component=a.component, mode=a.mode)
+    rep = inspect_model(a.model, component=a.component, mode=a.mode,
+                        controller=a.controller)
     print(rep.render(a.format))
     if a.plot:
         rep.plot_incidence(path=a.plot)
@@ -204,7 +217,11 @@ def build_parser():
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
     s.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],
                    help="speed unit of a CSV cycle whose header does not state it")
+    s.add_argument("--controller", default="hcu",
+                   help="energy-management controller (default hcu; see fchv controllers)")
     s.set_defaults(func=cmd_simulate)
+    k = sub.add_parser("controllers", help="list the energy-management controllers")
+    k.set_defaults(func=cmd_controllers)
     c = sub.add_parser("cycles", help="list the drive cycles")
     c.set_defaults(func=cmd_cycles)
     q = sub.add_parser("params", help="list the parameters of a vehicle")
@@ -212,11 +229,13 @@ def build_parser():
     q.add_argument("--filter", help="substring of the path (any case)")
     q.add_argument("--format", choices=["text", "markdown"], default="text",
                    help="markdown: the parameter reference (docs/parameters.md)")
+    q.add_argument("--controller", default="hcu", help="controller (see fchv controllers)")
     q.set_defaults(func=cmd_params)
     i = sub.add_parser("inspect", help="equations, variables and structure of a model")
     i.add_argument("model", nargs="?", default="paper_fchv")
     i.add_argument("--component", help="only this component path")
-    i.add_argument("--mode", help="HCU mode name: equations active in that mode")
+    i.add_argument("--mode", help="controller mode name: equations active in that mode")
+    i.add_argument("--controller", default="hcu", help="controller (see fchv controllers)")
     i.add_argument("--format", choices=["text", "latex", "markdown"], default="text")
     i.add_argument("--plot", help="incidence-matrix PNG")
     i.set_defaults(func=cmd_inspect)
@@ -234,7 +253,7 @@ def build_parser():
                     help="when resuming, run the failed runs again (run)")
     st.add_argument("--no-progress", action="store_true", help="no progress bar (run)")
     st.set_defaults(func=cmd_study)
-    for sp_ in (s, c, q, i, st):
+    for sp_ in (s, k, c, q, i, st):
         _verbosity_options(sp_, top=False)
     return p
 

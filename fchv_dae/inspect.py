@@ -48,10 +48,13 @@ class Report:
                          or (e.origin.startswith("connect(") and component in e.origin)]
 
     def _mode_values(self, mode: str) -> dict:
-        """``{discrete symbol: value}`` of the labelled discrete variables that have
-        a label ``mode`` (any case): the labels come from the model itself."""
-        labelled = {n: self.flat.info[n].labels for n in self.flat.discretes
-                    if self.flat.info[n].labels}
+        """``{discrete symbol: value}`` for the mode named ``mode`` (any case): the
+        labels of the discrete declared with role ``"mode"`` (the controller's), or
+        of every labelled discrete in a model that declares no such role."""
+        info = self.flat.info
+        labelled = {n: info[n].labels for n in self.flat.discretes
+                    if info[n].labels and getattr(info[n], "role", "") == "mode"} or \
+            {n: info[n].labels for n in self.flat.discretes if info[n].labels}
         rep = {}
         for n, labels in labelled.items():
             for value, label in labels.items():
@@ -301,11 +304,12 @@ class Report:
 
 
 def inspect_model(model="paper_fchv", component: str | None = None,
-                  mode: str | None = None) -> Report:
-    """Inspection report of a model object, a vehicle name or a FlatSystem."""
+                  mode: str | None = None, controller: str | None = None) -> Report:
+    """Inspection report of a model object, a vehicle name (with its ``controller``)
+    or a FlatSystem."""
     if isinstance(model, str):
         from . import vehicles
 
-        model = vehicles.get(model)
+        model = vehicles.get(model, **({"controller": controller} if controller else {}))
     flat = model if isinstance(model, FlatSystem) else flatten(model, check=False)
     return Report(flat, component=component, mode=mode)

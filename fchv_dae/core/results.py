@@ -91,6 +91,15 @@ def cf_complete(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
+def _meaning(info) -> dict:
+    """Declared meaning as netCDF attributes (read by metrics and role lookup)."""
+    out = {}
+    for key, attr in (("role", "role"), ("combine", "combine"), ("energy", "energy_role")):
+        if getattr(info, key, ""):
+            out[attr] = getattr(info, key)
+    return out
+
+
 def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
     """Assemble the Dataset of a simulation (used by the CasADi backend)."""
     flat = model.flat
@@ -120,10 +129,11 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
         info = flat.info[name]
         data[name] = ("time", out[k], {"units": units_of.get(name, _cf_units(info.unit)),
                                        "long_name": info.description or name,
-                                       "kind": info.kind})
+                                       "kind": info.kind, **_meaning(info)})
     for k, name in enumerate(model.d_names):
         info = flat.info[name]
-        a = {"units": "1", "long_name": info.description or name, "kind": "discrete"}
+        a = {"units": "1", "long_name": info.description or name, "kind": "discrete",
+             **_meaning(info)}
         if info.labels:
             keys = sorted(info.labels)
             a["flag_values"] = np.array(keys, dtype=np.int32)
@@ -132,7 +142,8 @@ def make_dataset(model, times, rec, p, log, options, attrs) -> xr.Dataset:
     for k, name in enumerate(model.u_names):
         info = flat.info[name]
         data[name] = ("time", U[k], {"units": _cf_units(info.unit),
-                                     "long_name": info.description or name, "kind": "input"})
+                                     "long_name": info.description or name, "kind": "input",
+                                     **_meaning(info)})
     ne = len(log)
     data["event_time"] = ("event", np.array([e["time"] for e in log], dtype=float),
                           {"units": "s", "long_name": "event time"})
