@@ -122,8 +122,12 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle))
     friendly = role_variables(ds)
     ds = ds.assign(friendly)  # one merge: item-by-item assignment re-merges
-    # the friendly variables first (ncdump, Panoply and ``print(ds)`` list in order)
-    ds = ds[list(friendly) + [n for n in ds.data_vars if n not in friendly]]
+    # the friendly variables first (ncdump, Panoply and ``print(ds)`` list in order):
+    # the drive, the controller, the energy, then the rest by name
+    lead = ["speed", "speed_ref", "ap", "mode", "soc", "p_fc", "p_batt", "p_motor",
+            "p_friction_brake", "h2_mass"]
+    order = sorted(friendly, key=lambda n: (lead.index(n) if n in lead else len(lead), n))
+    ds = ds[order + [n for n in ds.data_vars if n not in friendly]]
     log.info("%s: %d events, %.2f s", cycle.name, ds.attrs.get("n_events", 0),
              _time.perf_counter() - started)
     metrics = compute_metrics(ds, pv, vehicle)

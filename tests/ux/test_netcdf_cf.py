@@ -41,7 +41,8 @@ def test_units_and_long_name_on_every_numeric_variable(ece):
 def test_n_algebraics_counts_every_algebraic_unknown(ece):
     ds, _, _ = ece
     counts = fd.inspect(fd.vehicles.paper_fchv()).counts()
-    assert ds.attrs["n_algebraics"] == counts["algebraics"] == 68
+    # the attribute said 6 (the unknowns left to IDAS) while the model has ~70
+    assert ds.attrs["n_algebraics"] == counts["algebraics"] > 60
     assert ds.attrs["n_states"] == counts["states"]
     assert 0 < ds.attrs["n_solver_algebraics"] < ds.attrs["n_algebraics"]
 
@@ -55,9 +56,11 @@ def test_signal_aliases_carry_the_physical_unit(ece, name, unit):
 
 def test_friendly_variables_come_first(ece):
     ds, back, _ = ece
-    first = list(back.data_vars)[:15]
-    assert first[:4] == ["speed", "speed_ref", "ap", "mode"]
-    assert "p_friction_brake" in first and "h2_mass" in first
+    names = list(back.data_vars)
+    assert names[:5] == ["speed", "speed_ref", "ap", "mode", "soc"]
+    friendly = [n for n in names if "." not in n and not n.startswith("event_")]
+    assert names[:len(friendly)] == friendly  # every friendly name before any model path
+    assert {"p_friction_brake", "h2_mass", "p_fc"} <= set(friendly)
 
 
 def test_compression_is_on_and_lossless(ece, tmp_path):
