@@ -50,6 +50,7 @@ _CLI_SPELLING = [
     (re.compile(r"\bspeed_unit=('[^']*'|\S+)"), r"--speed-unit \1"),
     (re.compile(r"\bdrop speed_unit\b"), "drop --speed-unit"),
     (re.compile(r"\boutput_step = "), "--step "),
+    (re.compile(r"use fchv_dae\.cycles\.from_csv\(path\)"), "pass its CSV path to --cycle"),
 ]
 
 

@@ -75,13 +75,24 @@ def _summary(ds) -> str:
 
 
 def _default_labels(runs) -> list[str]:
-    overrides = [_overrides(ds) for ds in runs]
-    if len(set(overrides)) == len(runs):
-        return [o or "defaults" for o in overrides]
-    names = [f"{ds.attrs.get('vehicle', 'run')} on {ds.attrs.get('cycle', '?')}" for ds in runs]
-    if len(set(names)) == len(runs):
-        return names
+    """What tells the runs apart: their parameter overrides, controllers, vehicle
+    and cycle, or failing all, their position."""
+    candidates = [
+        [_overrides(ds) or "defaults" for ds in runs],
+        [str(ds.attrs.get("controller", "")) for ds in runs],
+        [f"{_who(ds)} on {ds.attrs.get('cycle', '?')}" for ds in runs],
+    ]
+    for labels in candidates:
+        if all(labels) and len(set(labels)) == len(runs):
+            return labels
     return [f"run {k + 1}" for k in range(len(runs))]
+
+
+def _who(ds) -> str:
+    """``vehicle (controller)`` as recorded in the dataset."""
+    a = ds.attrs
+    return str(a.get("vehicle", "vehicle")) + (f" ({a['controller']})" if a.get("controller")
+                                               else "")
 
 
 def plot(data, labels=None, path=None, title: str | None = None, dpi: int = 100):
@@ -201,7 +212,7 @@ def plot(data, labels=None, path=None, title: str | None = None, dpi: int = 100)
 
 
 def _title(runs, overlay: bool, labels) -> str:
-    vehicles = sorted({str(ds.attrs.get("vehicle", "vehicle")) for ds in runs})
+    vehicles = sorted({_who(ds) for ds in runs})
     cycles = sorted({str(ds.attrs.get("cycle", "?")) for ds in runs})
     head = f"{', '.join(vehicles)} on {', '.join(cycles)}"
     if overlay:

@@ -59,6 +59,12 @@ def test_csv_errors_speak_cli(tmp_path, capsys):
     assert cli.main(["simulate", "--cycle", str(csv), "--speed-unit", "m/s", "-q"]) == 0
 
 
+def test_unknown_cycle_points_to_the_cli_option(capsys):
+    assert cli.main(["simulate", "--cycle", "FOO"]) == 2
+    err = capsys.readouterr().err
+    assert "pass its CSV path to --cycle" in err and "from_csv(" not in err
+
+
 def test_for_cli_rewrites_python_arguments():
     assert cli.for_cli("output_step = -1 must be a positive number of seconds") == \
         "--step -1 must be a positive number of seconds"

@@ -62,6 +62,11 @@ def test_default_labels_are_the_overrides(runs):
     fig = fd.plot(list(runs))
     texts = [t.get_text() for t in _axis(fig, "speed [km/h]").get_legend().get_texts()]
     assert texts[:2] == ["defaults", "stack.n_cells=110"]
+    a, b = (ds.copy() for ds in runs)
+    a.attrs.update(user_parameters="{}", controller="hcu")
+    b.attrs.update(user_parameters="{}", controller="ecms")
+    texts = [t.get_text() for t in _axis(fd.plot([a, b]), "speed [km/h]").get_legend().get_texts()]
+    assert texts[:2] == ["hcu", "ecms"]
 
 
 def test_item8_figure_fixes(runs):
