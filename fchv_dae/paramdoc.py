@@ -61,7 +61,12 @@ def parameter_markdown(rows, vehicle: str) -> str:
            "Set any of them with `fchv simulate --set PATH=VALUE` or "
            "`fchv_dae.simulate(..., params={PATH: VALUE})`. Units are SI; `1` is "
            "dimensionless (fractions, not percent). A derived parameter follows from the "
-           "others and cannot be set.", ""]
+           "others and cannot be set.", "",
+           "Abbreviations: AP, the accelerator/decelerator pedal signal of the driver, "
+           "-1 (full brake) to 1 (full throttle), the drive force over the force "
+           "available (paper eq. 8); SOC, battery state of charge (a fraction); FC, fuel "
+           "cell; HCU, hybrid control unit (the paper's rule-based energy management); "
+           "DC/DC, the converters between stack or battery and the 500 V bus.", ""]
     for comp, rs in groups.items():
         out += [f"## `{comp}`" if comp else "## (vehicle)", "",
                 "| parameter | default | unit | bounds | description |",

@@ -27,3 +27,10 @@ def test_example_runs(script, tmp_path, monkeypatch, capsys):
         if line.startswith("wrote "):
             for name in line[len("wrote "):].split(" (")[0].split(" and "):
                 assert (tmp_path / name.strip()).stat().st_size > 0, name
+
+
+def test_readme_shows_fd_plot_and_points_to_the_examples():
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    assert "fd.plot(ds)" in readme and "fd.plot([" in readme
+    assert "examples/" in readme
+    assert all(name in readme for name in SCRIPTS)

@@ -25,3 +25,4 @@ def test_reference_lists_every_parameter_with_unit_and_bounds():
     assert all(f"| `{r['path']}` |" in text for r in rows)
     assert "| `stack.n_cells` | 117 | 1 | [1, 1000] |" in text
     assert "MODEL.md" not in text and "shared/" not in text
+    assert "AP, the accelerator/decelerator pedal" in text  # spelled out once
