@@ -86,7 +86,7 @@ def cf_complete(ds: xr.Dataset) -> xr.Dataset:
             var.attrs["units"] = "1"
     now = utc_now()
     ds.attrs.setdefault("Conventions", "CF-1.8")
-    ds.attrs.setdefault("date_created", now)
+    ds.attrs.setdefault("date_created", str(ds.attrs.get("created") or now))
     ds.attrs.setdefault("history", f"{now} created by fchv-dae {__version__}")
     return ds
 

@@ -807,6 +807,9 @@ def write_archive(ds: xr.Dataset, path: str | Path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    from fchv_dae.core.results import cf_complete
+
+    ds = cf_complete(ds.copy(deep=False))  # CF-1.8 history, date_created, long_name
 
     def write(tmp):
         with _local_io():

@@ -78,3 +78,15 @@ def test_compression_is_on_and_lossless(ece, tmp_path):
     save_netcdf(long, tmp_path / "z.nc")
     save_netcdf(long, tmp_path / "plain.nc", compress=False)
     assert os.path.getsize(tmp_path / "z.nc") < 0.5 * os.path.getsize(tmp_path / "plain.nc")
+
+
+def test_study_archive_has_the_cf_global_attributes(tmp_path):
+    from fchv_dae.study import load_archive, write_archive
+
+    ds = xr.Dataset({"x": ("run", [1.0, 2.0]), "n": ("run", [1, 2])},
+                    attrs={"created": "2026-01-02T03:04:05Z"})
+    back = load_archive(write_archive(ds, tmp_path / "a.nc"))
+    assert back.attrs["Conventions"] == "CF-1.8"
+    assert back.attrs["date_created"] == "2026-01-02T03:04:05Z" and "fchv-dae" in \
+        back.attrs["history"]
+    assert back["x"].attrs["long_name"] == "x" and back["n"].attrs["units"] == "1"
