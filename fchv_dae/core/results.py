@@ -185,11 +185,12 @@ def _casadi_version() -> str:
     return casadi.__version__
 
 
-#: zlib level of :func:`save_netcdf`. Measured on an NEDC result (214 variables x
-#: 1181 times): uncompressed 2.35 MB written in 0.16 s; level 1 1.52 MB in 0.21 s;
-#: level 4 1.51 MB, level 9 1.50 MB (slower, no smaller); reading is 0.07 s either
-#: way. Float results compress little (noisy low bits); constant and integer
-#: variables compress well.
+#: zlib level of :func:`save_netcdf`. Measured on an NEDC result (1181 times,
+#: ~250 variables; ``benchmarks/bench_netcdf.py``): uncompressed 2.70 MB in 0.21 s of
+#: CPU, level 1 1.59 MB in 0.27 s; levels 4 and 9 are no smaller but slower; reading
+#: costs the same. Float results compress little (noisy low bits), constant and
+#: integer variables well; a short cycle (ECE15, 196 times) is mostly fixed
+#: metadata and does not shrink.
 COMPRESSION_LEVEL = 1
 
 
