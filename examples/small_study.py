@@ -15,7 +15,7 @@ import sys
 import fchv_dae as fd
 
 cycle = sys.argv[1] if len(sys.argv) > 1 else "NEDC"
-study = fd.study.Study.from_toml(f"""
+study = fd.study.Study.from_text(f"""
 [study]
 name = "small-study"
 vehicle = "paper_fchv"
@@ -40,5 +40,5 @@ seed = 1
 levels = 3
 """)
 
-archive = fd.study.run_study(study, "small_study.nc", workers=1, progress=False, restart=True)
+archive = fd.study.run_study(study, "small_study.nc", workers=1, restart=True)
 print(fd.study.summary_text(archive))

@@ -80,13 +80,34 @@ def test_compression_is_on_and_lossless(ece, tmp_path):
     assert os.path.getsize(tmp_path / "z.nc") < 0.5 * os.path.getsize(tmp_path / "plain.nc")
 
 
-def test_study_archive_has_the_cf_global_attributes(tmp_path):
-    from fchv_dae.study import load_archive, write_archive
+def _toy(params, cycle, vehicle, controller):
+    p = params.get("hcu.p_threshold", 8000.0)
+    return {"h2_consumed_g": 30 + ((p - 6500) / 1000) ** 2, "soc_initial": 0.7,
+            "soc_final": 0.71, "trace_max_error_kmh": 0.01}
 
-    ds = xr.Dataset({"x": ("run", [1.0, 2.0]), "n": ("run", [1, 2])},
-                    attrs={"created": "2026-01-02T03:04:05Z"})
-    back = load_archive(write_archive(ds, tmp_path / "a.nc"))
-    assert back.attrs["Conventions"] == "CF-1.8"
-    assert back.attrs["date_created"] == "2026-01-02T03:04:05Z" and "fchv-dae" in \
-        back.attrs["history"]
-    assert back["x"].attrs["long_name"] == "x" and back["n"].attrs["units"] == "1"
+
+def test_study_archive_has_the_cf_global_attributes(tmp_path):
+    from fchv_dae import study
+
+    spec = study.Study.from_text('''
+[study]
+name = "cf"
+vehicle = "paper_fchv"
+cycles = ["ECE15"]
+[variables]
+"hcu.p_threshold" = { min = 2000.0, max = 10000.0 }
+[objective]
+minimize = "h2_consumed_g"
+[[constraints]]
+name = "soc"
+expr = "soc_final - soc_initial >= 0"
+[design]
+points = 4
+seed = 1
+''')
+    study.run_study(spec, tmp_path / "a.nc", evaluate=_toy)
+    with xr.open_dataset(tmp_path / "a.nc") as back:
+        assert back.attrs["Conventions"].startswith("CF-1.")
+        dt.datetime.fromisoformat(back.attrs["date_created"].replace("Z", "+00:00"))
+        assert "fchv-dae" in back.attrs["history"]
+        assert all("long_name" in v.attrs for v in back.variables.values())

@@ -1,0 +1,189 @@
+"""One executor path: every evaluation goes through a :class:`concurrent.futures.Executor`.
+
+``workers == 1``: in process (futures run on submit); ``workers > 1``: a process pool whose
+workers die with their parent (Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when
+the parent changes: a ``kill -9`` leaves no worker holding memory or the parent's
+stdout/stderr); Dask: ``Client(scheduler).get_executor()``. Evaluation errors become
+``failed`` records in the worker; anything else a future raises (dead worker, lost
+scheduler) is a :class:`StudyError`, as is no evaluation finishing for ``timeout`` s
+(default 300 s: ~100 NEDC runs, 10x the longest cycle; with every Dask worker gone, tasks
+would wait forever). Finished runs are archived and the same command resumes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import numbers
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from fchv_dae.errors import StudyError
+
+TIMEOUT = 300.0
+
+
+@functools.lru_cache(maxsize=8)
+def vehicle_model(vehicle: str, controller: str | None) -> Any:
+    """The vehicle (cached per process); ``controller`` passed only when given."""
+    from fchv_dae import vehicles
+
+    return vehicles.get(vehicle, controller=controller) if controller else vehicles.get(vehicle)
+
+
+def simulate_metrics(params: dict, cycle: str, vehicle: str, controller: str | None) -> dict:
+    """Default evaluator: simulate and return the numeric metrics (``simulate().attrs``)."""
+    import fchv_dae
+
+    ds = fchv_dae.simulate(vehicle_model(vehicle, controller), fchv_dae.cycles.get(cycle), params)
+    return {k: float(v) for k, v in ds.attrs.items() if isinstance(v, numbers.Real)}
+
+
+def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
+                 controller: str | None) -> tuple[str, str, dict, float]:
+    """Run one evaluation in a worker: ``(status, message, metrics, elapsed_s)``."""
+    t0 = time.perf_counter()
+    try:
+        out = dict(evaluate(dict(params), cycle, vehicle, controller))
+        return "ok", "", {str(k): float(v) for k, v in out.items()}, time.perf_counter() - t0
+    except Exception as exc:
+        return "failed", f"{type(exc).__name__}: {exc}"[:500], {}, time.perf_counter() - t0
+
+
+class InlineExecutor(Executor):
+    """Runs each call on submit, in this process (``workers = 1``)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        fut: Future = Future()
+        fut.set_result(fn(*args, **kwargs))
+        return fut
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+@contextlib.contextmanager
+def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
+             ) -> Iterator[Executor]:
+    """The executor for ``workers`` local processes, a Dask scheduler or client."""
+    if client is not None or scheduler:
+        from distributed import Client
+
+        try:
+            own = None if client is not None else Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        try:
+            yield (client or own).get_executor(pure=False)
+        finally:
+            with contextlib.suppress(Exception):
+                own and own.close(timeout=5)
+        return
+    if workers <= 1:
+        yield InlineExecutor()
+        return
+    pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        yield pool
+    finally:
+        procs = list(getattr(pool, "_processes", {}).values())  # to stop runs in flight now
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.kill()
+                p.join(5)
+
+
+class Interrupted(BaseException):
+    """Ctrl-C or SIGTERM arrived (``args[0]``: the signal); raised between evaluations."""
+
+
+_STOP: list[int] = []
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    if _STOP and signum == signal.SIGINT:
+        raise KeyboardInterrupt  # a second Ctrl-C: stop at once
+    _STOP.append(signum)
+
+
+@contextlib.contextmanager
+def interrupts() -> Iterator[None]:
+    """Turn SIGINT/SIGTERM into a flag that :func:`run` checks (a handler that raised
+    could land in a finalizer, where Python ignores the exception)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _STOP.clear()
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _check() -> None:
+    if _STOP:
+        raise Interrupted(_STOP[0])
+
+
+def run(ex: Executor, tasks: list[tuple[Any, tuple]], on_done: Callable[[Any, tuple], None],
+        timeout: float = TIMEOUT) -> None:
+    """Submit ``evaluate_one(*args)`` per task; call ``on_done(key, result)`` as each ends."""
+    futures: dict[Future, Any] = {}
+    pending: set[Future] = set()
+    last = time.monotonic()
+
+    def finish(done: set[Future]) -> None:
+        for fut in done:
+            try:
+                result = fut.result()
+            except Exception as exc:
+                raise StudyError(f"an evaluation was lost ({type(exc).__name__}: {exc}); "
+                                 f"a worker died or the scheduler went away; the finished "
+                                 f"runs are in the archive, run again to resume") from None
+            on_done(futures[fut], result)
+
+    try:
+        for key, args in tasks:
+            _check()
+            fut = ex.submit(evaluate_one, *args)
+            futures[fut] = key
+            if fut.done():  # the in-process executor: record each run as it ends
+                finish({fut})
+            else:
+                pending.add(fut)
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            finish(done)
+            _check()
+            if done:
+                last = time.monotonic()
+            elif time.monotonic() - last > timeout:
+                raise StudyError(f"no evaluation finished in {timeout:g} s ({len(pending)} "
+                                 f"waiting): the workers or the scheduler are lost; the "
+                                 f"finished runs are in the archive, run again to resume")
+    finally:
+        for fut in pending:
+            fut.cancel()
