@@ -10,6 +10,7 @@ try:
     from . import cycles, errors, vehicles
     from .inspect import inspect_model as inspect
     from .optimal import optimal
+    from .plot import plot
     from .simulation import simulate
 except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no traceback
     from .cli import startup_interrupted
@@ -18,4 +19,14 @@ except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no trac
         raise SystemExit(130) from None
     raise
 
-__all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "simulate", "vehicles"]
+__all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "plot", "simulate",
+           "study", "vehicles"]
+
+
+def __getattr__(name):
+    # ``fchv_dae.study`` on first use: it pulls in dask, scipy and pyDOE3
+    if name == "study":
+        import importlib
+
+        return importlib.import_module(".study", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,12 +8,17 @@ exit status 2; a warning is one line ``warning: <Type>: <message>``. Ctrl-C
 no file (no ``--out``, no ``--plot`` and no ``.partial.nc``, which is kept only
 for a run the solver could not finish: a stopped run is a user's decision,
 not a result to inspect).
+
+``-q``/``--quiet`` prints errors only; ``-v`` shows the ``fchv_dae`` log (INFO),
+``-vv`` also the solver's own messages (DEBUG, logger ``fchv_dae.solver``).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
+import re
 import signal
 import sys
 import warnings
@@ -48,13 +53,42 @@ def _parse_set(items):
     return out
 
 
-def _cycle(arg):
-    import os
+#: Python argument spellings in library messages -> the CLI option that does the same
+_CLI_SPELLING = [
+    (re.compile(r"\bpass speed_unit='m/s', 'km/h' or 'mph'"),
+     "pass --speed-unit m/s, km/h or mph"),
+    (re.compile(r"\bspeed_unit=('[^']*'|\S+)"), r"--speed-unit \1"),
+    (re.compile(r"\bdrop speed_unit\b"), "drop --speed-unit"),
+    (re.compile(r"\boutput_step = "), "--step "),
+    (re.compile(r"use fchv_dae\.cycles\.from_csv\(path\)"), "pass its CSV path to --cycle"),
+]
 
+
+def for_cli(message: str) -> str:
+    """A library error message with its Python argument names in CLI spelling.
+
+    >>> for_cli("unknown speed_unit='kph'; use one of 'm/s', 'km/h', 'mph'")
+    "unknown --speed-unit 'kph'; use one of 'm/s', 'km/h', 'mph'"
+    """
+    for pattern, repl in _CLI_SPELLING:
+        message = pattern.sub(repl, message)
+    return message
+
+
+_QUIET = False
+
+
+def say(*args, **kwargs) -> None:
+    """print() unless ``--quiet``."""
+    if not _QUIET:
+        print(*args, **kwargs)
+
+
+def _cycle(arg, speed_unit=None):
     from . import cycles
 
     if os.path.exists(arg) or arg.lower().endswith(".csv"):
-        return cycles.from_csv(arg)
+        return cycles.from_csv(arg, speed_unit=speed_unit)
     return cycles.get(arg)
 
 
@@ -99,9 +133,9 @@ def cmd_simulate(a):
     params = _parse_set(a.set)
     _check_outputs(a)
     veh = vehicles.get(a.vehicle, controller=a.controller)
-    cyc = _cycle(a.cycle)
-    print(f"{a.vehicle} ({a.controller}) on {cyc.name} ({cyc.duration:.0f} s, "
-          f"{cyc.distance_km:.3f} km)", flush=True)
+    cyc = _cycle(a.cycle, a.speed_unit)
+    say(f"{a.vehicle} ({a.controller}) on {cyc.name} ({cyc.duration:.0f} s, "
+        f"{cyc.distance_km:.3f} km)")
     keep = a.vars
     if keep is not None and a.plot:
         from .plot import PLOT_VARIABLES
@@ -123,21 +157,21 @@ def cmd_simulate(a):
         raise
     for key, label, unit, fmt in HEADLINE:
         v = ds.attrs[key]
-        print(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
-    print("  time per mode [s]:      " + ", ".join(
+        say(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
+    say("  time per mode [s]:      " + ", ".join(
         f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
     written = []
     try:
         if a.out:
             save_netcdf(ds, a.out)
             written.append(a.out)
-            print(f"wrote {a.out}")
+            say(f"wrote {a.out}")
         if a.plot:
-            from .plot import plot_simulation
+            from .plot import plot
 
-            plot_simulation(ds, a.plot)
+            plot(ds, path=a.plot)
             written.append(a.plot)
-            print(f"wrote {a.plot}")
+            say(f"wrote {a.plot}")
     except KeyboardInterrupt:
         for path in written:  # a stopped command leaves no file behind
             os.remove(path)
@@ -173,7 +207,7 @@ def cmd_optimal(a):
         print(f"  {label:<24} {fmt.format(at[key]):>12} {unit}")
     if a.out:
         save(ds, a.out)
-        print(f"wrote {a.out}")
+        say(f"wrote {a.out}")
     return 0
 
 
@@ -198,12 +232,21 @@ def cmd_controllers(a):
 
 def cmd_params(a):
     from . import vehicles
+    from .errors import ParameterError
+    from .paramdoc import parameter_markdown, parameter_text
 
-    rows = vehicles.get(a.vehicle, controller=a.controller).parameter_table()
-    for r in rows:
-        if a.filter and a.filter not in r["path"]:
-            continue
-        print(f"{r['path']:<28} {r['default']:>14.6g} {r['unit']:<14} {r['description']}")
+    veh = vehicles.get(a.vehicle, controller=a.controller)
+    rows = veh.parameter_table()
+    if a.filter:
+        needle = a.filter.lower()
+        rows = [r for r in rows if needle in r["path"].lower()]
+        if not rows:
+            raise ParameterError(f"--filter {a.filter!r} matches no parameter of {a.vehicle}; "
+                                 "try a component name (fchv params --filter battery)")
+    if a.format == "markdown":
+        print(parameter_markdown(rows, a.vehicle), end="")
+    else:
+        print(parameter_text(rows), end="")
     return 0
 
 
@@ -214,8 +257,8 @@ def cmd_inspect(a):
                         controller=a.controller)
     print(rep.render(a.format))
     if a.plot:
-        rep.plot_incidence(a.plot)
-        print(f"wrote {a.plot}")
+        rep.plot_incidence(path=a.plot)
+        say(f"wrote {a.plot}")
     return 0
 
 
@@ -230,14 +273,14 @@ def cmd_study(a):
         ds = study.run_study(spec, out, workers=a.workers, scheduler=a.scheduler,
                              restart=a.restart, retry_failed=a.retry_failed,
                              timeout=a.timeout)
-        print(study.summary_text(ds))
-        print(f"wrote {out}")
+        say(study.summary_text(ds))
+        say(f"wrote {out}")
     elif a.action == "show":
         print(study.summary_text(study.load(a.file)))
     else:
         out = a.out or str(Path(a.file).with_suffix(".png"))
         study.plot_study(study.load(a.file), out, a.x, a.y)
-        print(f"wrote {out}")
+        say(f"wrote {out}")
     return 0
 
 
@@ -248,9 +291,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
+def _verbosity_options(parser, top: bool) -> None:
+    # on the main parser and on every subcommand (``fchv -q simulate`` and
+    # ``fchv simulate -q``); SUPPRESS keeps a subcommand from resetting the main value
+    kw = {} if top else {"default": argparse.SUPPRESS}
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_true", help="print errors only", **kw)
+    g.add_argument("-v", "--verbose", action="count",
+                   help="show progress messages (-vv: also the solver's own diagnostics)",
+                   **({"default": 0} if top else kw))
+
+
 def build_parser():
     p = _Parser(prog="fchv", description="fuel-cell hybrid vehicle DAE toolkit")
     p.add_argument("--version", action="version", version=f"fchv-dae {__version__}")
+    _verbosity_options(p, top=True)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="simulate a vehicle over a drive cycle")
     s.add_argument("--cycle", default="NEDC", help="cycle name or CSV path (default NEDC)")
@@ -259,6 +314,8 @@ def build_parser():
     s.add_argument("--plot", help="PNG figure path")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--step", type=float, default=1.0, help="output step [s]")
+    s.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],
+                   help="speed unit of a CSV cycle whose header does not state it")
     s.add_argument("--controller", default="hcu",
                    help="energy-management controller (default hcu; see fchv controllers)")
     s.add_argument("--vars", metavar="NAMES",
@@ -289,7 +346,9 @@ def build_parser():
     c.set_defaults(func=cmd_cycles)
     q = sub.add_parser("params", help="list the parameters of a vehicle")
     q.add_argument("--vehicle", default="paper_fchv")
-    q.add_argument("--filter", help="substring of the path")
+    q.add_argument("--filter", help="substring of the path (any case)")
+    q.add_argument("--format", choices=["text", "markdown"], default="text",
+                   help="markdown: the parameter reference (docs/parameters.md)")
     q.add_argument("--controller", default="hcu", help="controller (see fchv controllers)")
     q.set_defaults(func=cmd_params)
     i = sub.add_parser("inspect", help="equations, variables and structure of a model")
@@ -322,6 +381,8 @@ def build_parser():
     st.add_argument("--x", help="variable on the contour's x axis (plot; default: the first)")
     st.add_argument("--y", help="variable on the contour's y axis (plot; default: the second)")
     st.set_defaults(func=cmd_study)
+    for sp_ in (s, k, c, q, i, st):
+        _verbosity_options(sp_, top=False)
     return p
 
 
@@ -368,10 +429,26 @@ def _stopped(exc) -> int:
     return 128 + int(signum)
 
 
+def _configure_logging(quiet: bool, verbose: int):
+    """A stderr handler on the ``fchv_dae`` logger for this command (removed after)."""
+    level = (logging.ERROR if quiet else logging.WARNING if not verbose
+             else logging.INFO if verbose == 1 else logging.DEBUG)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+    log = logging.getLogger("fchv_dae")
+    log.addHandler(handler)
+    old_level = log.level
+    log.setLevel(level)
+    return log, handler, old_level
+
+
 def main(argv=None) -> int:
+    global _QUIET
     from .errors import StudyInterrupted
 
     args = build_parser().parse_args(argv)
+    _QUIET = bool(args.quiet)
+    log, handler, old_level = _configure_logging(args.quiet, args.verbose or 0)
     old_term = None
     if hasattr(signal, "SIGTERM") and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         try:
@@ -386,8 +463,15 @@ def main(argv=None) -> int:
         print(str(exc), file=sys.stderr)
         return exc.code
     except FchvError as exc:
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"error: {type(exc).__name__}: {for_cli(str(exc))}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (``fchv params | head``): stop quietly, as cat does;
+        # stdout is pointed at devnull so the interpreter's final flush cannot fail
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 141  # 128 + SIGPIPE, the shell's code for a process killed by it
     except KeyboardInterrupt as exc:
         return _stopped(exc)
     except Exception as exc:
@@ -398,6 +482,9 @@ def main(argv=None) -> int:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        log.removeHandler(handler)
+        log.setLevel(old_level)
+        _QUIET = False
 
 
 if __name__ == "__main__":

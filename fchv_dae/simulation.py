@@ -226,6 +226,12 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     if not (np.isfinite(output_step) and output_step > 0):
         raise ParameterError(f"output_step = {output_step} must be a positive number of "
                              "seconds")
+    import logging
+    import time as _time
+
+    log = logging.getLogger("fchv_dae")
+    log.info("simulating %s on %s", getattr(vehicle, "_name", "vehicle"), cycle.name)
+    started = _time.perf_counter()
     model = cached_model(vehicle, options or VEHICLE_OPTIONS)
     p, pv = check_params(model, params, vehicle)
     keep = resolve_variables(model, variables)
@@ -247,7 +253,16 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     if t[-1] < t1:
         t = np.append(t, t1)
     ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle), variables=keep)
-    ds = ds.assign(role_variables(ds))  # one merge: item-by-item assignment re-merges
+    friendly = role_variables(ds)
+    ds = ds.assign(friendly)  # one merge: item-by-item assignment re-merges
+    # the friendly variables first (ncdump, Panoply and ``print(ds)`` list in order):
+    # the drive, the controller, the energy, then the rest by name
+    lead = ["speed", "speed_ref", "ap", "mode", "soc", "p_fc", "p_batt", "p_motor",
+            "p_friction_brake", "h2_mass"]
+    order = sorted(friendly, key=lambda n: (lead.index(n) if n in lead else len(lead), n))
+    ds = ds[order + [n for n in ds.data_vars if n not in friendly]]
+    log.info("%s: %d events, %.2f s", cycle.name, ds.attrs.get("n_events", 0),
+             _time.perf_counter() - started)
     ds.attrs.update(compute_metrics(ds, pv, vehicle))
     for check in RUN_CHECKS:
         hit = check(ds, pv)

@@ -6,6 +6,12 @@ One data variable per model variable over the ``time`` coordinate (attrs
 the event log over an ``event`` dimension (time, guard, from-mode, to-mode,
 changes) and provenance attributes. Everything is netCDF-serialisable:
 ``ds.to_netcdf(path)`` and ``xarray.open_dataset(path)`` round-trip exactly.
+
+CF-1.8: global ``Conventions``, ``title``, ``history`` and ``date_created``;
+``units`` and ``long_name`` on every numeric variable (``"1"`` for dimensionless
+ones, as CF asks). A signal connector's variable (``body.speed_out.u``) is
+declared without a unit; it takes the unit of the physical variable it is an
+alias of (``body.v``, m/s) when that is unambiguous.
 """
 
 from __future__ import annotations
@@ -21,6 +27,68 @@ from ..files import atomic_write
 
 def _cf_units(unit: str) -> str:
     return "1" if unit in ("", "1", "-") else unit
+
+
+def alias_units(flat) -> dict[str, str]:
+    """Units of dimensionless-declared variables taken from their alias class.
+
+    Variables joined by an alias ``a = b`` or ``a = -b`` are one physical
+    quantity; a member declared with unit ``"1"`` (a signal connector's ``u``)
+    gets the unit of the other members when they agree on exactly one unit.
+    """
+    parent: dict[str, str] = {}
+
+    def find(n):
+        while parent.get(n, n) != n:
+            n = parent[n]
+        return n
+
+    for name, expr in flat.aliases.items():
+        syms = list(getattr(expr, "free_symbols", ()))
+        if len(syms) == 1 and (expr == syms[0] or expr == -syms[0]):
+            a, b = find(name), find(syms[0].name)
+            if a != b:
+                parent[a] = b
+    members: dict[str, list[str]] = {}
+    for n in list(parent) + [v for v in parent.values()]:
+        members.setdefault(find(n), []).append(n)
+    out = {}
+    for group in members.values():
+        units = {_cf_units(flat.info[n].unit) for n in group if n in flat.info} - {"1"}
+        if len(units) == 1:
+            (unit,) = units
+            out.update({n: unit for n in group if n in flat.info
+                        and _cf_units(flat.info[n].unit) == "1"})
+    return out
+
+
+def utc_now() -> str:
+    """ISO 8601 UTC time to the second (CF ``date_created``, ``history``)."""
+    import datetime as _dt
+
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def cf_complete(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with ``units`` and ``long_name`` on every numeric variable and the
+    CF-1.8 global attributes (``Conventions``, ``history``, ``date_created``).
+
+    Missing ``long_name`` falls back to the variable's name, missing ``units`` on
+    a numeric variable to ``"1"`` only when it is an integer (flags, counts);
+    a float variable without units keeps none rather than a wrong one.
+    """
+    for name, var in ds.variables.items():
+        if var.dtype.kind not in "fiub":
+            var.attrs.setdefault("long_name", str(name))
+            continue
+        var.attrs.setdefault("long_name", str(name))
+        if "units" not in var.attrs and var.dtype.kind in "iub":
+            var.attrs["units"] = "1"
+    now = utc_now()
+    ds.attrs.setdefault("Conventions", "CF-1.8")
+    ds.attrs.setdefault("date_created", str(ds.attrs.get("created") or now))
+    ds.attrs.setdefault("history", f"{now} created by fchv-dae {__version__}")
+    return ds
 
 
 def _meaning(info) -> dict:
@@ -88,16 +156,18 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
         r = np.array(mapped[b - a](X[:, a:b], ZZ[:, a:b], p, D[:, a:b], U[:, a:b],
                                    DU[:, a:b], T[:, a:b]))
         out[:, a:b] = r[rows] if len(rows) < r.shape[0] else r
+    units_of = alias_units(flat)
     for k, name in zip(range(len(rows)), (model.out_names[i] for i in rows), strict=True):
         info = flat.info[name]
-        data[name] = ("time", out[k], {"units": _cf_units(info.unit),
+        data[name] = ("time", out[k], {"units": units_of.get(name, _cf_units(info.unit)),
                                        "long_name": info.description or name,
                                        "kind": info.kind, **_meaning(info)})
     for k, name in enumerate(model.d_names):
         if keep is not None and name not in keep:
             continue
         info = flat.info[name]
-        a = {"long_name": info.description or name, "kind": "discrete", **_meaning(info)}
+        a = {"units": "1", "long_name": info.description or name, "kind": "discrete",
+             **_meaning(info)}
         if info.labels:
             keys = sorted(info.labels)
             a["flag_values"] = np.array(keys, dtype=np.int32)
@@ -122,9 +192,12 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     data["event_changes"] = ("event", np.array([e["changes"] for e in log], dtype=object),
                              {"long_name": "discrete variables changed (name:old->new)"})
     ds = xr.Dataset(data, coords=coords)
+    now = utc_now()
     ds.attrs.update({
         "title": f"fchv-dae simulation of {flat.name}",
         "Conventions": "CF-1.8",
+        "date_created": now,
+        "history": f"{now} simulated by fchv-dae {__version__} (CasADi IDAS)",
         "model": flat.name,
         "fchv_dae_version": __version__,
         "solver": "CasADi IDAS with located zero-crossing events",
@@ -133,7 +206,10 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
         "parameters": json.dumps(_all_parameters(model, p), sort_keys=True),
         "n_events": ne,
         "n_states": len(model.x_names),
-        "n_algebraics": len(model.z_names),
+        # every algebraic unknown of the flattened DAE (after alias elimination);
+        # most are computed explicitly, the rest IDAS solves for
+        "n_algebraics": len(flat.algebraics),
+        "n_solver_algebraics": len(model.z_names),
     })
     ds.attrs.update(attrs)
     return ds
@@ -145,9 +221,33 @@ def _casadi_version() -> str:
     return casadi.__version__
 
 
-def save_netcdf(ds: xr.Dataset, path) -> None:
-    """Write ``ds`` to ``path`` atomically (temporary file, then rename)."""
-    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+#: zlib level of :func:`save_netcdf`. Measured on an NEDC result (1181 times,
+#: ~250 variables; ``benchmarks/bench_netcdf.py``): uncompressed 2.70 MB in 0.21 s of
+#: CPU, level 1 1.59 MB in 0.27 s; levels 4 and 9 are no smaller but slower; reading
+#: costs the same. Float results compress little (noisy low bits), constant and
+#: integer variables well; a short cycle (ECE15, 196 times) is mostly fixed
+#: metadata and does not shrink.
+COMPRESSION_LEVEL = 1
+
+
+def netcdf_encoding(ds: xr.Dataset, compress: bool = True) -> dict:
+    """Per-variable netCDF4 encoding: zlib (with byte shuffle) on numeric data."""
+    if not compress:
+        return {}
+    return {name: {"zlib": True, "complevel": COMPRESSION_LEVEL, "shuffle": True}
+            for name, var in ds.data_vars.items()
+            if var.dtype.kind in "fiu" and var.ndim > 0}
+
+
+def save_netcdf(ds: xr.Dataset, path, compress: bool = True) -> None:
+    """Write ``ds`` to ``path`` atomically (temporary file, then rename).
+
+    CF attributes are completed first (:func:`cf_complete`); ``compress`` stores
+    numeric variables zlib-compressed (lossless; see :data:`COMPRESSION_LEVEL`).
+    """
+    ds = cf_complete(ds.copy(deep=False))
+    enc = netcdf_encoding(ds, compress)
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc))
 
 
 def _all_parameters(model, p) -> dict[str, float]:

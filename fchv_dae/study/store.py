@@ -102,6 +102,9 @@ def records_of(ds: xr.Dataset) -> list[dict]:
 
 
 def _write(ds: xr.Dataset, path: Path, fsync: bool) -> None:
+    from fchv_dae.core.results import cf_complete
+
+    ds = cf_complete(ds.copy(deep=False))  # CF history, date_created, long_name everywhere
     enc = {v: {"fletcher32": True} for v in ds.data_vars}
     atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc),
                  fsync=fsync)
