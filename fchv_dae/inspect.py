@@ -102,6 +102,8 @@ class Report:
                  f"matched equations: {len(st.matching)} of {n_eq}",
                  f"BLT blocks: {len(st.blocks)}; algebraic loops (sizes): "
                  f"{st.loop_sizes or 'none'}"]
+        if getattr(st, "reduction", None) is not None:
+            lines += st.reduction.text()
         if st.problem:
             lines.append("PROBLEM: " + st.problem.splitlines()[0])
             if st.problem_equations:

@@ -89,6 +89,9 @@ class VarInfo:
     bounds: tuple = (None, None)
     component: str = ""
     labels: dict = field(default_factory=dict)
+    #: the start value was set on the instance (the variable's own value or the
+    #: parameter it names): the index reduction prefers to keep such a state
+    start_set: bool = False
 
 
 @dataclass
@@ -98,6 +101,8 @@ class FlatEquation:
     lhs: sp.Basic
     rhs: sp.Basic
     origin: str
+    #: how many times the declared equation was differentiated (index reduction)
+    differentiated: int = 0
 
     @property
     def residual(self) -> sp.Basic:
@@ -110,7 +115,9 @@ class FlatEquation:
         return f"{sp.latex(self.lhs)} = {sp.latex(self.rhs)}"
 
     def __str__(self):
-        return f"{self.text()}   [{self.origin}]"
+        k = self.differentiated
+        how = "" if not k else (", d/dt" if k == 1 else f", d^{k}/dt^{k}")
+        return f"{self.text()}   [{self.origin}{how}]"
 
 
 @dataclass
@@ -139,6 +146,8 @@ class FlatSystem:
     #: the same in free parameters only (chains of bindings resolved)
     derived_resolved: dict[str, sp.Basic] = field(default_factory=dict)
     structure: object = None
+    #: what the index reduction did (None when the DAE was index <= 1 as declared)
+    index_reduction: object = None
 
     # convenience -------------------------------------------------------
     @property
@@ -237,13 +246,16 @@ def _numeric(value, where: str):
     raise ParameterError(f"parameter {where} = {value!r} is not a number")
 
 
-def flatten(system: Component, check: bool = True) -> FlatSystem:
+def flatten(system: Component, check: bool = True, index_reduction: bool = True) -> FlatSystem:
     """Flatten a component tree into a :class:`FlatSystem`.
 
-    Raises :class:`~fchv_dae.errors.ConnectorError` for an unconnected or
-    mismatched connector and the :class:`~fchv_dae.errors.StructureError`
-    family for a DAE that is not square, is structurally singular or has
-    index > 1 (when ``check`` is true).
+    A structurally higher-index DAE is reduced to index 1 (Pantelides plus
+    dummy derivatives, :mod:`fchv_dae.core.index_reduction`) unless
+    ``index_reduction`` is false. Raises :class:`~fchv_dae.errors.ConnectorError`
+    for an unconnected or mismatched connector and the
+    :class:`~fchv_dae.errors.StructureError` family for a DAE that is not
+    square, is structurally singular or (without reduction) has index > 1
+    (when ``check`` is true).
     """
     info: dict[str, VarInfo] = {}
     params: dict[str, float] = {}
@@ -281,7 +293,9 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
                 if callable(val):  # start value as an expression of the component's symbols
                     val = sp.sympify(val(comp))
                 info[full] = VarInfo(full, "algebraic", d.unit, d.description,
-                                     val, d.bounds, cpath)
+                                     val, d.bounds, cpath,
+                                     start_set=lname in comp._values
+                                     or (isinstance(val, str) and val in comp._values))
                 start_raw[full] = (val, cpath)
         for con in comp.connectors().values():
             connectors[con.path] = con
@@ -515,5 +529,14 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
     )
     from .structure import analyse
 
-    flat.structure = analyse(flat, raise_errors=check)
+    st = analyse(flat, raise_errors=check and not index_reduction)
+    if index_reduction and st.index is not None and st.index > 1:
+        from .index_reduction import reduce_index
+
+        flat = reduce_index(flat, st)
+        st = analyse(flat, raise_errors=check)
+        st.reduction = flat.index_reduction
+    elif check and st.problem:
+        analyse(flat, raise_errors=True)
+    flat.structure = st
     return flat

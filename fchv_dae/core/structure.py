@@ -54,6 +54,9 @@ class Structure:
     problem, problem_equations, problem_variables : str, list[str], list[str]
         When the system is not a square index-0/1 DAE: the diagnosis, the
         offending equations (text with their component) and unknowns.
+    reduction : IndexReduction | None
+        For a reduced higher-index DAE: the differentiated equations and the
+        dummy derivatives (``reduction.text()``).
     """
 
     unknowns: list[str]
@@ -65,6 +68,9 @@ class Structure:
     problem: str = ""
     problem_equations: list[str] = field(default_factory=list)
     problem_variables: list[str] = field(default_factory=list)
+    #: :class:`~fchv_dae.core.index_reduction.IndexReduction` when the declared
+    #: DAE was of higher index and was reduced (this structure is the reduced one)
+    reduction: object = None
 
     @property
     def loop_sizes(self) -> list[int]:
@@ -286,7 +292,8 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
             "derivatives are not independent (likely cause: two inertias rigidly tied, two "
             "capacitors in parallel or an inductor in series with a current source). "
             "Fix: merge the storages into one (lumped inertia / capacitance) or add a "
-            "compliance (spring, tyre slip, resistor) between them.", eqs, states))
+            "compliance (spring, tyre slip, resistor) between them; or flatten with "
+            "index_reduction=True (the default) to reduce it.", eqs, states))
 
     over_e, over_v = _alternating_reach(incidence, match, start_eqs=unmatched_eq)
     under_e, under_v = _alternating_reach(incidence, match, start_vars=unmatched_var)

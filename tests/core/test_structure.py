@@ -100,9 +100,9 @@ def test_two_capacitors_in_parallel_is_higher_index():
     s.connect(s.r.n, s.c1.p, s.c2.p)
     s.connect(s.src.n, s.c1.n, s.c2.n, s.gnd.p)
     with pytest.raises(HigherIndexError, match="index 2") as ei:
-        flatten(s)
+        flatten(s, index_reduction=False)
     assert set(ei.value.variables) == {"c1.v", "c2.v"}
-    flat = flatten(s, check=False)
+    flat = flatten(s, check=False, index_reduction=False)
     assert flat.structure.index == 2
     assert flat.structure.differentiate  # Pantelides names the constraint to differentiate
 
