@@ -23,7 +23,7 @@ from .components.driver import Driver
 from .components.electrical import Ground
 from .components.fuel_cell import FuelCellStack
 from .components.motor import PMSM
-from .components.vehicle import VehicleBody, Wheel
+from .components.vehicle import RigidWheel, VehicleBody, Wheel
 from .core import System
 from .errors import ParameterError
 from .hcu import HybridControlUnit
@@ -81,8 +81,17 @@ def resolve_path(path: str) -> str:
     return path
 
 
-def paper_fchv(n_cells: int = 117) -> FCHV:
-    """The paper's FCHV (Table 1, Table 2, Fig. 9) with the spec's defaults."""
+def paper_fchv(n_cells: int = 117, tyres: str = "slip") -> FCHV:
+    """The paper's FCHV (Table 1, Table 2, Fig. 9) with the spec's defaults.
+
+    ``tyres``: ``"slip"`` (default: a Pacejka tyre per axle, wheel speed and
+    vehicle speed are two states) or ``"rigid"`` (no slip: four wheels of the
+    paper's Iw roll with the body; a higher-index DAE reduced by the core).
+    """
+    wheels = {"slip": Wheel, "rigid": RigidWheel}
+    if tyres not in wheels:
+        raise ParameterError(f"paper_fchv(tyres={tyres!r}): tyres must be one of "
+                             f"{', '.join(map(repr, wheels))}")
     v = FCHV(
         "paper_fchv",
         stack=FuelCellStack.paper(n_cells=n_cells),
@@ -92,8 +101,8 @@ def paper_fchv(n_cells: int = 117) -> FCHV:
         motor=PMSM(),
         gear=VariableRatioGear(),
         diff=Differential(),
-        wheel_f=Wheel(),
-        wheel_r=Wheel(),
+        wheel_f=wheels[tyres](),
+        wheel_r=wheels[tyres](),
         body=VehicleBody(),
         driver=Driver(),
         hcu=HybridControlUnit(),

@@ -13,8 +13,12 @@ defines the slip; the tyre force follows from it (Pacejka magic formula,
 pure longitudinal slip, SimDriveline "Tire" defaults B=10, C=1.9, D=1,
 E=0.97), so Omega and Vx are two independent states coupled by a force. The
 slip is regularised at standstill: ``kappa = (re Omega - Vx)/sqrt(Vx^2 + v_eps^2)``
-(SAE driving slip, ``kappa = -k`` of the paper). A rigid wheel plus a body
-mass would be a higher-index DAE, which the core detects and reports.
+(SAE driving slip, ``kappa = -k`` of the paper).
+
+:class:`RigidWheel` is the alternative without slip (``re Omega = Vx``, eq. 7
+with k = 0): the wheel inertia is then tied rigidly to the body mass, a
+higher-index DAE (index 2) that the core reduces to index 1 by dummy
+derivatives (``paper_fchv(tyres="rigid")``).
 
 Two wheels (front and rear tyre of paper Fig. 6), each carrying half the
 static load ``m g cos(beta)/2`` (no load transfer: the surviving Table 2 does
@@ -140,4 +144,47 @@ class VehicleBody(Component):
             sp.Eq(der(self.e_grade), self.f_grade * v),
             sp.Eq(self.speed_out.u, v),
             sp.Eq(self.fz_out.u, m * self.g * sp.cos(self.beta) / self.n_wheels),
+        ]
+
+
+class RigidWheel(Component):
+    """One axle's wheels rolling without slip (paper eq. 7 with k = 0).
+
+    ``re Omega = Vx`` ties the wheel to the body (higher index: the core's
+    index reduction handles it). ``Iw`` is the axle's inertia: two of the
+    paper's four equally sized wheels, each 0.5 kg*m^2 (Table 2). The same
+    connectors as :class:`Wheel` (``fz`` is accepted and unused: without slip
+    the tyre force does not depend on the load). States: e_brake [J];
+    ``e_slip`` is identically 0 (kept so that the energy balance reads both
+    tyre models alike).
+    """
+
+    flange = Port(Flange, "axle")
+    body = Port(TFlange, "contact with the vehicle body")
+    fz = Port(RealSignal, "normal load [N] (unused without slip)")
+    brake = Port(RealSignal, "friction brake torque command [N*m]")
+
+    Iw = Parameter(1.0, "kg*m^2", "inertia of the axle's two wheel-tyre assemblies "
+                   "(paper Table 2: 0.5 each)", bounds=POSITIVE)
+    re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=POSITIVE)
+    w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
+                        bounds=POSITIVE)
+
+    w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
+    v = Variable(0.0, "m/s", "vehicle speed at the hub")
+    fx = Variable(0.0, "N", "tyre longitudinal force on the body")
+    tau_brake = Variable(0.0, "N*m", "friction brake torque applied")
+    e_slip = Variable(0.0, "J", "tyre slip loss energy (0: no slip)")
+    e_brake = Variable(0.0, "J", "friction brake energy")
+
+    def equations(self):
+        return [
+            sp.Eq(self.w, self.flange.w),
+            sp.Eq(self.v, self.body.v),
+            sp.Eq(self.re * self.w, self.v),
+            sp.Eq(self.tau_brake, self.brake.u * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
+            sp.Eq(self.body.f, -self.fx),
+            sp.Eq(self.e_slip, 0),
+            sp.Eq(der(self.e_brake), self.tau_brake * self.w),
         ]

@@ -60,3 +60,32 @@ def test_coast_down_energy_balance(coast):
                   + coast["wf.e_slip"].values + coast["wr.e_slip"].values)
     # all terms are states integrated at reltol 1e-10: 1e-6 of the initial energy
     np.testing.assert_allclose(ke[0] - ke, dissipated, atol=1e-6 * ke[0])
+
+
+def test_rigid_wheels_coast_down_is_exact():
+    """Rolling without slip: index 2, reduced; the body and the wheels (each axle
+    IW_AXLE = 2 * IW) decelerate as one lumped mass m_eq = M + 2 IW_AXLE / re^2."""
+    from fchv_dae.components.vehicle import RigidWheel
+    from fchv_dae.core import flatten
+
+    iw_axle = 2 * IW
+    s = System("c", body=VehicleBody(v0=V0), wf=RigidWheel(Iw=iw_axle),
+               wr=RigidWheel(Iw=iw_axle), brk=SignalSource(level=0.0),
+               axle_f=TorqueSource(tau0=0.0), axle_r=TorqueSource(tau0=0.0))
+    s.connect(s.wf.body, s.wr.body, s.body.body)
+    s.connect(s.body.fz_out, s.wf.fz, s.wr.fz)
+    s.connect(s.brk.y, s.wf.brake, s.wr.brake)
+    s.connect(s.axle_f.flange, s.wf.flange)
+    s.connect(s.axle_r.flange, s.wr.flange)
+    flat = flatten(s)
+    assert flat.structure.reduction.original_index == 2
+    assert "body.v" in flat.states  # the user's v0 is kept as the initial condition
+    assert "wf.w" not in flat.states and "wr.w" not in flat.states
+    t = np.linspace(0.0, T_END, 61)
+    ds = compile_model(s).simulate(t, inputs={"body.grade": ([0.0, T_END], [0.0, 0.0])})
+    m_eq = M + 2 * iw_axle / RE**2  # two axles of iw_axle
+    a, b = 0.5 * CD * RHO * AREA, CRR * M * G
+    ref = np.sqrt(b / a) * np.tan(np.arctan(V0 * np.sqrt(a / b)) - np.sqrt(a * b) * t / m_eq)
+    # no slip: only tanh(v/v_rr) = 1 - 1e-20 and the integration error remain
+    np.testing.assert_allclose(ds["body.v"].values, ref, rtol=1e-7)
+    np.testing.assert_allclose(ds["wf.w"].values * RE, ds["body.v"].values, rtol=1e-10)

@@ -1,0 +1,41 @@
+"""The paper's FCHV with rigid (non-slipping) tyres: an index-2 vehicle the core reduces."""
+
+import numpy as np
+import pytest
+
+import fchv_dae as fd
+from fchv_dae.errors import ParameterError
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return fd.vehicles.paper_fchv(tyres="rigid")
+
+
+def test_rigid_tyres_are_reduced(rigid):
+    flat = fd.core.flatten(rigid)
+    red = flat.structure.reduction
+    assert red.original_index == 2
+    # the two rolling constraints re*w = v are differentiated; the body speed stays a state
+    assert len(red.differentiated) == 2
+    assert "body.v" in flat.states
+    assert set(red.states_removed) == {"wheel_f.w", "wheel_r.w"}
+
+
+def test_rigid_tyres_on_nedc(rigid):
+    ds = fd.simulate(rigid, "NEDC")
+    a = ds.attrs
+    assert a["trace_rmse_kmh"] < 1.0
+    assert a["energy_balance_error"] < 1e-6
+    assert a["energy_loss_tyre_slip_J"] == 0.0
+    re = 0.3
+    np.testing.assert_allclose(ds["wheel_f.w"].values * re, ds["body.v"].values,
+                               rtol=0, atol=1e-9)
+    # without the slip loss (8.6 kJ at defaults) but with twice the wheel inertia the
+    # hydrogen stays within 1 % of the slip model's 34.565 g
+    assert a["h2_consumed_g"] == pytest.approx(34.565, rel=0.01)
+
+
+def test_unknown_tyre_model():
+    with pytest.raises(ParameterError, match="tyres must be one of"):
+        fd.vehicles.paper_fchv(tyres="soft")
