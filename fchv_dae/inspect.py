@@ -2,8 +2,8 @@
 
 >>> import fchv_dae as fd
 >>> rep = fd.inspect(fd.vehicles.paper_fchv())
->>> rep.counts()["states"] > 0
-True
+>>> rep.flat.structure.index, "body.v" in rep.flat.states
+(1, True)
 """
 
 from __future__ import annotations

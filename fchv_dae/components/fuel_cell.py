@@ -143,9 +143,14 @@ class FuelCellStack(Component):
         """Build a stack from datasheet points (stack voltages at 0 A, 1 A, nominal and
         maximum current), calibrating Kc, alpha and dG at the given gas conditions.
 
+        The calibrated transfer coefficient gives back the datasheet's stack
+        Tafel slope ``N A = N R T / (z alpha F)`` (1.5609 V, see
+        :func:`datasheet_extraction`):
+
         >>> s = FuelCellStack.from_datasheet(65, 65, 63, 133.3, 45, 225, 37)
-        >>> round(s.value("kc") * 0 + s.value("n_cells"))
-        65
+        >>> n, t, alpha = s.value("n_cells"), s.value("T"), s.value("alpha")
+        >>> round(n * R_GAS * t / (2 * alpha * F_FARADAY), 4)
+        1.5609
         """
         na, r, i0 = datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max)
         z = 2.0
