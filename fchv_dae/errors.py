@@ -86,3 +86,7 @@ class CycleError(FchvError, ValueError):
 
 class StudyError(FchvError, ValueError):
     """A study file or study object is invalid."""
+
+
+class UnitError(ModelError):
+    """A unit string pint cannot read, or a dimensionally inconsistent equation."""

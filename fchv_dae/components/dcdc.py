@@ -53,7 +53,7 @@ class UnidirectionalConverter(_TwoSided):
     asks of the stack, ``p_low = max(p_ref, 0)``, and delivers ``p_high = eta*p_low``
     to the bus. The stack never sees a negative current."""
 
-    p_ref = Port(RealSignal, "power asked of the stack [W]")
+    p_ref = Port(RealSignal, "power asked of the stack", unit="W")
 
     def equations(self):
         return super().equations() + [

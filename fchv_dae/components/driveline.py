@@ -23,8 +23,8 @@ class VariableRatioGear(Component):
 
     flange_a = Port(Flange, "input (motor side)")
     flange_b = Port(Flange, "output (differential side)")
-    speed = Port(RealSignal, "vehicle speed [m/s]")
-    ratio_out = Port(RealSignal, "current ratio [-]")
+    speed = Port(RealSignal, "vehicle speed", unit="m/s")
+    ratio_out = Port(RealSignal, "current ratio", unit="1")
 
     ratio0 = Parameter(5.0, "1", "ratio at standstill (paper Fig. 7)")
     ratio_slope = Parameter(1 / 30, "h/km", "ratio decrease per km/h (paper Fig. 7)")

@@ -37,9 +37,9 @@ from ..core import POSITIVE, Component, Input, Parameter, Port, RealSignal, Vari
 class Driver(Component):
     """PI driver with feed-forward; see the module docstring."""
 
-    speed = Port(RealSignal, "measured vehicle speed [m/s]")
-    f_drive_max = Port(RealSignal, "available traction force at the wheels [N]")
-    ap_out = Port(RealSignal, "accelerator/decelerator pedal AP [-]")
+    speed = Port(RealSignal, "measured vehicle speed", unit="m/s")
+    f_drive_max = Port(RealSignal, "available traction force at the wheels", unit="N")
+    ap_out = Port(RealSignal, "accelerator/decelerator pedal AP", unit="1")
     v_ref = Input(unit="m/s", description="drive schedule speed")
 
     kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0, None))

@@ -114,6 +114,8 @@ class HysteresisSwitch(OnePort):
     v_high = Parameter(6.0, "V", "sensed voltage above which the switch opens")
     v_low = Parameter(4.0, "V", "sensed voltage below which the switch closes")
     R_on = Parameter(0.0, "ohm", "on-resistance", bounds=(0.0, None))
+    r_scale = Parameter(1.0, "ohm", "scale of the open-state equation r_scale*i = 0 "
+                        "(choice: 1 ohm)", bounds=POSITIVE)
     closed = Discrete(1, "1", "switch state (1 closed, 0 open)", labels={0: "open", 1: "closed"})
     v_sense = Variable(0.0, "V", "sensed voltage")
 
@@ -123,7 +125,7 @@ class HysteresisSwitch(OnePort):
             sp.Eq(self.s_p.i, 0),
             sp.Eq(self.s_n.i, 0),
             sp.Eq(self.v_sense, self.s_p.v - self.s_n.v),
-            sp.Eq(0, c * (self.v - self.R_on * self.i) + (1 - c) * self.i),
+            sp.Eq(0, c * (self.v - self.R_on * self.i) + (1 - c) * self.r_scale * self.i),
         ]
 
     def events(self):

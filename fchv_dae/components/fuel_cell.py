@@ -7,10 +7,11 @@ Spec: ``shared/spec/MODEL.md`` section 2.
 Equations (per stack of N cells)::
 
     P_H2  = (1 - U_fH2) x P_fuel          P_O2 = (1 - U_fO2) y P_air
-    P_H2O = (w + 2 y U_fO2) P_air          (pressures in atm)
-    En    = 1.229 + (T - 298.15)(-44.43/(zF)) + RT/(zF) ln(P_H2 sqrt(P_O2) / P_H2O)
+    P_H2O = (w + 2 y U_fO2) P_air          (pressures in atm: p/p_atm)
+    En    = E0 + (T - T0) dS/(zF) + RT/(zF) ln(P_H2 sqrt(P_O2) / P_H2O)
+            (E0 = 1.229 V, T0 = 298.15 K, dS = -44.43 J/(mol K))
     E_oc  = N Kc En                        A = RT/(z alpha F)
-    i0    = z F k (P_H2 + P_O2)/(R h) exp(-dG/(RT))
+    i0    = z F k (P_H2 + P_O2)/(R h) exp(-dG/(RT)) * s_i0
     Td/3 dv_act/dt = N A ln(max(i, i0)/i0) - v_act        (activation lag)
     V_fc  = E_oc - v_act - N r_cell i
     n_H2  = N i/(2F)  [mol/s],  dm_H2/dt = n_H2 M_H2,  eta = 2F V_fc/(N dH0)
@@ -22,6 +23,10 @@ and ``dG`` are calibrated from the datasheet points by
 :meth:`FuelCellStack.from_datasheet`. ``max(i, i0)`` is the smooth maximum
 ``(i + i0 + sqrt((i - i0)^2 + eps^2))/2`` (eps = ``i_smooth``) so that the
 voltage at zero current is E_oc without a logarithm of zero.
+
+The i0 formula of the generic model is empirical: with the pressures in atm
+as numbers it gives A/J, so ``s_i0 = 1 J`` makes it dimensionally whole
+without changing its value.
 
 Connectors: p, n (Pin; current delivered out of p). States: v_act [V],
 h2_mass [kg], e_h2 [J] (LHV energy of the hydrogen reacted), e_loss [J].
@@ -46,18 +51,23 @@ M_H2 = 2.016e-3  # kg/mol
 ATM = 1.01325  # bar per atm
 
 
-def _gas(p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2):
+def _gas(p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2, p_atm=ATM):
     """Partial pressures P_H2, P_O2, P_H2O [atm] (numbers or sympy expressions)."""
-    pf, pa = p_fuel_bar / ATM, p_air_bar / ATM
+    pf, pa = p_fuel_bar / p_atm, p_air_bar / p_atm
     p_h2 = (1 - u_h2) * x * pf
     p_o2 = (1 - u_o2) * y * pa
     p_h2o = (w + 2 * y * u_o2) * pa
     return p_h2, p_o2, p_h2o
 
 
-def _nernst(T, p_h2, p_o2, p_h2o, z, F, R):
+E0_CELL = 1.229  # V, reversible cell voltage at 25 degC
+T0_CELL = 298.15  # K
+DS_REACTION = -44.43  # J/(mol K), entropy term of the generic model
+
+
+def _nernst(T, p_h2, p_o2, p_h2o, z, F, R, e0=E0_CELL, t0=T0_CELL, ds=DS_REACTION):
     """Nernst voltage per cell [V] (numbers or sympy expressions)."""
-    return (1.229 + (T - 298.15) * (-44.43 / (z * F))
+    return (e0 + (T - t0) * (ds / (z * F))
             + R * T / (z * F) * sp.log(p_h2 * sp.sqrt(p_o2) / p_h2o))
 
 
@@ -85,8 +95,8 @@ class FuelCellStack(Component):
 
     p = Port(Pin, "positive terminal")
     n = Port(Pin, "negative terminal")
-    p_nominal_out = Port(RealSignal, "nominal electrical power [W]")
-    p_max_out = Port(RealSignal, "maximum electrical power [W]")
+    p_nominal_out = Port(RealSignal, "nominal electrical power", unit="W")
+    p_max_out = Port(RealSignal, "maximum electrical power", unit="W")
 
     n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000))
     # per-cell calibration (datasheet form), from the 65-cell preset
@@ -120,6 +130,16 @@ class FuelCellStack(Component):
     h_P = Parameter(H_PLANCK, "J*s", "Planck constant", bounds=POSITIVE)
     dH0 = Parameter(DH0_LHV, "J/mol", "H2 lower heating value", bounds=POSITIVE)
     M_H2 = Parameter(M_H2, "kg/mol", "molar mass of H2", bounds=POSITIVE)
+    e0 = Parameter(E0_CELL, "V", "reversible cell voltage at 25 degC (generic model)",
+                   bounds=POSITIVE)
+    t0 = Parameter(T0_CELL, "K", "reference temperature of e0 (generic model)",
+                   bounds=POSITIVE)
+    ds = Parameter(DS_REACTION, "J/(mol*K)", "entropy term of the Nernst voltage's "
+                   "temperature slope (generic model: -44.43)")
+    p_atm = Parameter(ATM, "bar", "one atmosphere: the gas pressures enter in atm "
+                      "(generic model)", bounds=POSITIVE)
+    s_i0 = Parameter(1.0, "J", "dimensional scale of the empirical i0 formula (choice: "
+                     "1 J keeps the generic model's value)", bounds=POSITIVE)
 
     i = Variable(0.0, "A", "stack current delivered")
     v = Variable(65.0, "V", "stack voltage V_fc")
@@ -181,8 +201,8 @@ class FuelCellStack(Component):
     def equations(self):
         N, T, z, F, R = self.n_cells, self.T, self.z, self.F, self.R
         p_h2, p_o2, p_h2o = _gas(self.p_fuel, self.p_air, self.x_h2, self.y_o2, self.w_h2o,
-                                 self.u_h2, self.u_o2)
-        en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R)
+                                 self.u_h2, self.u_o2, self.p_atm)
+        en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R, self.e0, self.t0, self.ds)
         i, eps = self.i, self.i_smooth
         i_eff = (i + self.i0 + sp.sqrt((i - self.i0) ** 2 + eps**2)) / 2
         return [
@@ -192,7 +212,7 @@ class FuelCellStack(Component):
             sp.Eq(self.e_oc, N * self.kc * en),
             sp.Eq(self.tafel, N * R * T / (z * self.alpha * F)),
             sp.Eq(self.i0, z * F * self.k_B * (p_h2 + p_o2) / (R * self.h_P)
-                  * sp.exp(-self.dG / (R * T))),
+                  * sp.exp(-self.dG / (R * T)) * self.s_i0),
             sp.Eq(self.td / 3 * der(self.v_act), self.tafel * sp.log(i_eff / self.i0)
                   - self.v_act),
             sp.Eq(self.v, self.e_oc - self.v_act - N * self.r_cell * i),

@@ -41,12 +41,12 @@ class PMSM(Component):
     p = Port(Pin, "DC +")
     n = Port(Pin, "DC -")
     flange = Port(Flange, "shaft")
-    tau_ref = Port(RealSignal, "torque reference [N*m]")
-    enable = Port(RealSignal, "enable (1) / disable (0)")
-    p_dc_max = Port(RealSignal, "DC-link power limit: most electrical power drawn [W]")
-    t_max_out = Port(RealSignal, "torque envelope at the current speed [N*m]")
-    p_elec_out = Port(RealSignal, "electrical power drawn [W]")
-    w_out = Port(RealSignal, "shaft speed [rad/s]")
+    tau_ref = Port(RealSignal, "torque reference", unit="N*m")
+    enable = Port(RealSignal, "enable (1) / disable (0)", unit="1")
+    p_dc_max = Port(RealSignal, "DC-link power limit: most electrical power drawn", unit="W")
+    t_max_out = Port(RealSignal, "torque envelope at the current speed", unit="N*m")
+    p_elec_out = Port(RealSignal, "electrical power drawn", unit="W")
+    w_out = Port(RealSignal, "shaft speed", unit="rad/s")
 
     p_max = Parameter(35e3, "W", "rated power (paper Table 1)", bounds=POSITIVE)
     t_peak = Parameter(400.0, "N*m", "peak torque (read off paper Fig. 12; choice)",

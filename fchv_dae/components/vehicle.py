@@ -53,8 +53,8 @@ class Wheel(Component):
 
     flange = Port(Flange, "axle")
     body = Port(TFlange, "contact with the vehicle body")
-    fz = Port(RealSignal, "normal load [N]")
-    brake = Port(RealSignal, "friction brake torque command [N*m]")
+    fz = Port(RealSignal, "normal load", unit="N")
+    brake = Port(RealSignal, "friction brake torque command", unit="N*m")
 
     Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
                    bounds=POSITIVE)
@@ -102,8 +102,8 @@ class VehicleBody(Component):
     """
 
     body = Port(TFlange, "tyre contact forces")
-    speed_out = Port(RealSignal, "vehicle speed [m/s]")
-    fz_out = Port(RealSignal, "normal load per wheel [N]")
+    speed_out = Port(RealSignal, "vehicle speed", unit="m/s")
+    fz_out = Port(RealSignal, "normal load per wheel", unit="N")
     grade = Input(unit="1", description="road grade (rise over run)")
 
     mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2)", bounds=POSITIVE)
@@ -161,8 +161,8 @@ class RigidWheel(Component):
 
     flange = Port(Flange, "axle")
     body = Port(TFlange, "contact with the vehicle body")
-    fz = Port(RealSignal, "normal load [N] (unused without slip)")
-    brake = Port(RealSignal, "friction brake torque command [N*m]")
+    fz = Port(RealSignal, "normal load (unused without slip)", unit="N")
+    brake = Port(RealSignal, "friction brake torque command", unit="N*m")
 
     Iw = Parameter(1.0, "kg*m^2", "inertia of the axle's two wheel-tyre assemblies "
                    "(paper Table 2: 0.5 each)", bounds=POSITIVE)

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from ..errors import ModelError
+
 
 @dataclass(frozen=True)
 class Potential:
@@ -30,9 +32,15 @@ class Connector:
     flow: tuple[str, str, str]
     domain = "generic"
 
-    def __init__(self, owner, name: str):
+    def __init__(self, owner, name: str, unit: str | None = None):
         self._owner = owner
         self._name = name
+        if unit is not None:
+            if self.flow is not None:
+                raise ModelError(f"{type(self).__name__} {name!r}: the units of a "
+                                 f"{self.domain} connector are fixed ({self.potential[1]}, "
+                                 f"{self.flow[1]}); unit= is for signals")
+            self.potential = (self.potential[0], unit, self.potential[2])
 
     @property
     def path(self) -> str:
@@ -88,9 +96,12 @@ class RealSignal(Connector):
     """Causal-free signal connector: one potential ``u`` and no flow.
 
     Connecting signals only equates their values (Modelica RealInput/RealOutput).
+    Its unit is given by the port (``Port(RealSignal, "speed", unit="m/s")``);
+    without one it is unknown (``""``) and the unit check accepts any dimension
+    for it (Modelica's ``unit=""``).
     """
 
-    potential = ("u", "1", "signal value")
+    potential = ("u", "", "signal value")
     flow = None
     domain = "signal"
 
@@ -100,12 +111,18 @@ class RealSignal(Connector):
 
 
 class Port:
-    """Declares a connector of a component: ``p = Port(Pin)``."""
+    """Declares a connector of a component: ``p = Port(Pin)``; a signal takes its
+    unit here: ``speed = Port(RealSignal, "vehicle speed", unit="m/s")``."""
 
-    def __init__(self, cls: type[Connector], description: str = ""):
+    def __init__(self, cls: type[Connector], description: str = "", unit: str | None = None):
         self.cls = cls
         self.description = description
+        self.unit = unit
         self.name = ""
+        if unit is not None:
+            from .units import parse_unit
+
+            parse_unit(unit, f"Port({cls.__name__}, {description!r})")
 
     def __set_name__(self, owner, name):
         self.name = name
@@ -115,5 +132,5 @@ class Port:
             return self
         conns = obj.__dict__.setdefault("_connectors", {})
         if self.name not in conns:
-            conns[self.name] = self.cls(obj, self.name)
+            conns[self.name] = self.cls(obj, self.name, self.unit)
         return conns[self.name]

@@ -246,7 +246,8 @@ def _numeric(value, where: str):
     raise ParameterError(f"parameter {where} = {value!r} is not a number")
 
 
-def flatten(system: Component, check: bool = True, index_reduction: bool = True) -> FlatSystem:
+def flatten(system: Component, check: bool = True, index_reduction: bool = True,
+            check_units: bool = True) -> FlatSystem:
     """Flatten a component tree into a :class:`FlatSystem`.
 
     A structurally higher-index DAE is reduced to index 1 (Pantelides plus
@@ -255,7 +256,9 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True)
     for an unconnected or mismatched connector and the
     :class:`~fchv_dae.errors.StructureError` family for a DAE that is not
     square, is structurally singular or (without reduction) has index > 1
-    (when ``check`` is true).
+    (when ``check`` is true), and :class:`~fchv_dae.errors.UnitError` for a
+    dimensionally inconsistent equation (``check_units``, see
+    :mod:`fchv_dae.core.units`).
     """
     info: dict[str, VarInfo] = {}
     params: dict[str, float] = {}
@@ -395,6 +398,11 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True)
     if der_map:
         equations = [FlatEquation(e.lhs.xreplace(der_map), e.rhs.xreplace(der_map), e.origin)
                      for e in equations]
+
+    if check_units:
+        from .units import check_units as _check_units
+
+        _check_units(equations, info, derived, events)
 
     # alias elimination -------------------------------------------------
     unknown_syms = {sp.Symbol(n) for n, v in info.items() if v.kind in ("algebraic", "state")}

@@ -64,6 +64,21 @@ class Declaration:
 
     kind = "quantity"
 
+    def __post_init__(self):
+        # an unparsable unit is an error where it is declared (pint reads it)
+        from ..errors import UnitError
+        from .units import parse_unit
+
+        where = f"{type(self).__name__}(unit={self.unit!r}, description={self.description!r})"
+        try:
+            parse_unit(self.unit, where)
+        except UnitError as exc:
+            if isinstance(self.default, str):  # Input("W", "power"): arguments shifted
+                raise UnitError(f"{exc}; the first positional argument is the default "
+                                f"({self.default!r}): pass unit= and description= by "
+                                "keyword") from None
+            raise
+
     def __set_name__(self, owner, name):  # noqa: D401 - descriptor protocol
         object.__setattr__(self, "name", name)
 

@@ -13,7 +13,7 @@ class PowerLoad(OnePort):
     """Constant-power load v*i = on*p_ref, switched off when p_ref exceeds 20 W."""
 
     v = Variable(10.0, "V", "voltage drop p - n (start: the no-load voltage)")
-    p_ref = Input("W", "power asked")
+    p_ref = Input(unit="W", description="power asked")
     on = Discrete(1, "1", "load connected")
     e = Variable(0.0, "J", "energy taken")
 

@@ -24,7 +24,7 @@ from .conftest import hysteresis_circuit
 class Probe(Component):
     """y = u(t) for an input table, a clock state, and an event when ``g(u)`` rises."""
 
-    u = Input("1", "probed input")
+    u = Input(unit="1", description="probed input")
     y = Variable(0.0, "1", "the input's value")
     clock = Variable(0.0, "s", "time")
     fired = Discrete(0, "1", "set by the event")

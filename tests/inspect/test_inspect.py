@@ -20,8 +20,10 @@ from ..components.test_equations import bench  # battery + 1.3 A load + ground
 # The paper vehicle as assembled in fchv_dae.vehicles.paper_fchv(). These are a
 # regression reference: a change of the model that alters them must update them
 # on purpose (and the CHANGELOG).
+# parameters: 102 + the stack's named Nernst constants e0, t0, ds, the atmosphere p_atm and
+# the i0 scale s_i0 (units check)
 PAPER_COUNTS = {"states": 22, "algebraics": 68, "aliases": 93, "equations": 90,
-                "parameters": 102, "derived": 6, "discretes": 9, "inputs": 2, "guards": 18}
+                "parameters": 107, "derived": 6, "discretes": 9, "inputs": 2, "guards": 18}
 
 
 @pytest.fixture(scope="module")
