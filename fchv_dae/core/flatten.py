@@ -1,9 +1,14 @@
 """Flattening: a component tree -> one flat hybrid DAE (:class:`FlatSystem`).
 
-Steps: hierarchical names, connection sets (potentials equal, flows sum to
-zero), unconnected-connector check, state detection (``der(x)``), alias
-elimination (``a = b``, ``a = -b``, ``a = constant``) and the structural
-checks of :mod:`fchv_dae.core.structure`.
+Passes (one function each, run in this order by :func:`flatten`):
+:func:`collect` (hierarchical names, declarations, equations, events),
+:func:`derived_parameters` (``bind()``), :func:`connection_sets` (with the
+unconnected-connector check), :func:`connection_equations` (potentials
+equal, flows sum to zero), :func:`detect_states` (``der(x)``), the unit check
+(:mod:`fchv_dae.core.units`), :func:`eliminate_aliases` (``a = b``,
+``a = -b``, ``a = constant``), :func:`start_values` and :func:`structure`
+(the checks of :mod:`fchv_dae.core.structure` and the index reduction of
+:mod:`fchv_dae.core.index_reduction`).
 
 >>> from fchv_dae.core import System, flatten
 >>> from fchv_dae.components.electrical import ConstantVoltage, Resistor, Capacitor, Ground
@@ -246,85 +251,91 @@ def _numeric(value, where: str):
     raise ParameterError(f"parameter {where} = {value!r} is not a number")
 
 
-def flatten(system: Component, check: bool = True, index_reduction: bool = True,
-            check_units: bool = True) -> FlatSystem:
-    """Flatten a component tree into a :class:`FlatSystem`.
+# ---------------------------------------------------------------------------
+# passes: each takes what the previous ones produced and returns plain data
+@dataclass
+class Collected:
+    """What :func:`collect` gathers from a component tree (pass 1)."""
 
-    A structurally higher-index DAE is reduced to index 1 (Pantelides plus
-    dummy derivatives, :mod:`fchv_dae.core.index_reduction`) unless
-    ``index_reduction`` is false. Raises :class:`~fchv_dae.errors.ConnectorError`
-    for an unconnected or mismatched connector and the
-    :class:`~fchv_dae.errors.StructureError` family for a DAE that is not
-    square, is structurally singular or (without reduction) has index > 1
-    (when ``check`` is true), and :class:`~fchv_dae.errors.UnitError` for a
-    dimensionally inconsistent equation (``check_units``, see
-    :mod:`fchv_dae.core.units`).
-    """
-    info: dict[str, VarInfo] = {}
-    params: dict[str, float] = {}
-    discretes: dict[str, float] = {}
-    inputs: dict[str, tuple] = {}
-    equations: list[FlatEquation] = []
-    events: list[When] = []
-    assigns: list[Assign] = []
-    start_raw: dict[str, object] = {}
-    connectors: dict[str, Connector] = {}
-    comps = list(system.walk())
+    name: str
+    comps: list[Component]
+    info: dict[str, VarInfo] = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)
+    discretes: dict[str, float] = field(default_factory=dict)
+    inputs: dict[str, tuple | None] = field(default_factory=dict)
+    equations: list[FlatEquation] = field(default_factory=list)
+    events: list[When] = field(default_factory=list)
+    assigns: list[Assign] = field(default_factory=list)
+    start_raw: dict[str, tuple] = field(default_factory=dict)
+    connectors: dict[str, Connector] = field(default_factory=dict)
 
-    for comp in comps:
-        cpath = comp.path
+
+def _equation(comp: Component, eq, system_name: str) -> FlatEquation:
+    cpath = comp.path
+    if isinstance(eq, sp.Eq):
+        lhs, rhs = eq.lhs, eq.rhs
+    elif isinstance(eq, tuple) and len(eq) == 2:
+        lhs, rhs = eq
+    else:
+        raise ModelError(f"{type(comp).__name__} ({cpath or 'root'}): equation {eq!r} "
+                         "is not a sympy Eq")
+    if lhs is sp.true or lhs is sp.false:
+        raise ModelError(f"{cpath}: equation {eq!r} simplified to a boolean; "
+                         "check it is not a tautology")
+    return FlatEquation(sp.sympify(lhs), sp.sympify(rhs), cpath or system_name)
+
+
+def _declare(out: Collected, comp: Component, lname: str, d) -> None:
+    cpath = comp.path
+    full = f"{cpath}.{lname}" if cpath else lname
+    if isinstance(d, Parameter):
+        out.params[full] = _numeric(comp.value(lname), full)
+        out.info[full] = VarInfo(full, "parameter", d.unit, d.description, out.params[full],
+                                 d.bounds, cpath)
+    elif isinstance(d, Discrete):
+        out.discretes[full] = float(comp.value(lname))
+        out.info[full] = VarInfo(full, "discrete", d.unit, d.description, out.discretes[full],
+                                 d.bounds, cpath, getattr(d, "labels", {}))
+    elif isinstance(d, Input):
+        out.inputs[full] = comp._tables.get(lname)
+        out.info[full] = VarInfo(full, "input", d.unit, d.description, None, d.bounds, cpath)
+    elif isinstance(d, Variable):
+        val = comp.value(lname)
+        if callable(val):  # start value as an expression of the component's symbols
+            val = sp.sympify(val(comp))
+        out.info[full] = VarInfo(full, "algebraic", d.unit, d.description, val, d.bounds, cpath,
+                                 start_set=lname in comp._values
+                                 or (isinstance(val, str) and val in comp._values))
+        out.start_raw[full] = (val, cpath)
+
+
+def collect(system: Component) -> Collected:
+    """Pass 1: hierarchical names; every declaration, connector variable,
+    equation and event of every component."""
+    out = Collected(getattr(system, "_name", "system"), list(system.walk()))
+    for comp in out.comps:
         for lname, d in comp.declarations().items():
-            full = f"{cpath}.{lname}" if cpath else lname
-            if isinstance(d, Parameter):
-                val = comp.value(lname)
-                params[full] = _numeric(val, full)
-                info[full] = VarInfo(full, "parameter", d.unit, d.description, params[full],
-                                     d.bounds, cpath)
-            elif isinstance(d, Discrete):
-                discretes[full] = float(comp.value(lname))
-                info[full] = VarInfo(full, "discrete", d.unit, d.description, discretes[full],
-                                     d.bounds, cpath, getattr(d, "labels", {}))
-            elif isinstance(d, Input):
-                if lname not in comp._tables:
-                    table = None
-                else:
-                    table = comp._tables[lname]
-                inputs[full] = table
-                info[full] = VarInfo(full, "input", d.unit, d.description, None, d.bounds, cpath)
-            elif isinstance(d, Variable):
-                val = comp.value(lname)
-                if callable(val):  # start value as an expression of the component's symbols
-                    val = sp.sympify(val(comp))
-                info[full] = VarInfo(full, "algebraic", d.unit, d.description,
-                                     val, d.bounds, cpath,
-                                     start_set=lname in comp._values
-                                     or (isinstance(val, str) and val in comp._values))
-                start_raw[full] = (val, cpath)
+            _declare(out, comp, lname, d)
         for con in comp.connectors().values():
-            connectors[con.path] = con
+            out.connectors[con.path] = con
             for (vn, unit, desc) in [q for q in (con.potential, con.flow) if q is not None]:
                 full = f"{con.path}.{vn}"
-                info[full] = VarInfo(full, "algebraic", unit, f"{desc} ({con.path})", 0.0,
-                                     (None, None), cpath)
-        for eq in comp.equations():
-            if isinstance(eq, sp.Eq):
-                lhs, rhs = eq.lhs, eq.rhs
-            elif isinstance(eq, tuple) and len(eq) == 2:
-                lhs, rhs = eq
-            else:
-                raise ModelError(f"{type(comp).__name__} ({cpath or 'root'}): equation {eq!r} "
-                                 "is not a sympy Eq")
-            if lhs is sp.true or lhs is sp.false:
-                raise ModelError(f"{cpath}: equation {eq!r} simplified to a boolean; "
-                                 "check it is not a tautology")
-            equations.append(FlatEquation(sp.sympify(lhs), sp.sympify(rhs),
-                                          cpath or system.name))
+                out.info[full] = VarInfo(full, "algebraic", unit, f"{desc} ({con.path})", 0.0,
+                                         (None, None), comp.path)
+        out.equations += [_equation(comp, eq, system.name) for eq in comp.equations()]
         for ev in comp.events():
-            (events if isinstance(ev, When) else assigns).append(ev)
+            (out.events if isinstance(ev, When) else out.assigns).append(ev)
+    return out
 
-    derived, derived_sub = _bindings(comps, params, info)
 
-    # connection sets -------------------------------------------------
+def derived_parameters(comps, params: dict, info: dict):
+    """Pass: parameters defined by ``bind()`` (see :func:`_bindings`)."""
+    return _bindings(comps, params, info)
+
+
+def _union_connections(comps, connectors: dict[str, Connector], system_name: str
+                       ) -> dict[str, list[str]]:
+    """Union-find over the ``connect()`` groups: root -> member paths."""
     parent: dict[str, str] = {p: p for p in connectors}
 
     def root(a):
@@ -339,7 +350,7 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
                 if c.path not in connectors or connectors[c.path] is not c:
                     raise ConnectorError(
                         f"connector {c.path} used in connect() inside "
-                        f"{comp.path or system.name!r} is not part of the model; "
+                        f"{comp.path or system_name!r} is not part of the model; "
                         "add its component to the system first")
             r0 = root(group[0].path)
             for c in group[1:]:
@@ -347,33 +358,56 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
     sets: dict[str, list[str]] = {}
     for p in connectors:
         sets.setdefault(root(p), []).append(p)
-    conn_sets = []
-    unconnected = []
-    for members in sets.values():
-        if len(members) == 1:
-            if connectors[members[0]].flow is not None:  # an unconnected signal is fine
-                unconnected.append(members[0])
-            continue
-        members = sorted(members, key=lambda s: (s.count("."), s))
-        conn_sets.append(members)
-        c0 = connectors[members[0]]
+    return sets
+
+
+def connection_sets(comps, connectors: dict[str, Connector], system_name: str = "system"
+                    ) -> list[list[str]]:
+    """Pass: the sets of connected connectors (union-find over ``connect()``
+    groups), each sorted outermost first; a :class:`~fchv_dae.errors.ConnectorError`
+    for a connector outside the model, a set mixing kinds, or an unconnected
+    physical connector (an unconnected signal is allowed)."""
+    sets = _union_connections(comps, connectors, system_name)
+    conn_sets = [sorted(m, key=lambda s: (s.count("."), s)) for m in sets.values()
+                 if len(m) > 1]
+    for members in conn_sets:
         kinds = {type(connectors[m]) for m in members}
         if len(kinds) > 1:
             raise ConnectorError(f"connection set {members} mixes connector kinds {kinds}")
-        origin = "connect(" + ", ".join(members) + ")"
-        for m in members[1:]:
-            equations.append(FlatEquation(connectors[m].pot, c0.pot, origin))
-        if c0.flow is not None:
-            equations.append(FlatEquation(sp.Add(*[connectors[m].flw for m in members]),
-                                          sp.Integer(0), origin))
+    # an unconnected signal is fine
+    unconnected = [m[0] for m in sets.values() if len(m) == 1
+                   and connectors[m[0]].flow is not None]
     if unconnected:
         lst = ", ".join(sorted(unconnected))
         raise ConnectorError(
             f"unconnected connector(s): {lst}. Every connector must be connected: "
             "connect it to the circuit (system.connect(a, b)) or remove its component; "
             "a return path usually needs a Ground.")
+    return conn_sets
 
-    # states ------------------------------------------------------------
+
+def connection_equations(conn_sets: list[list[str]], connectors: dict[str, Connector]
+                         ) -> list[FlatEquation]:
+    """Pass: per connection set, potentials equal to the first member's and
+    (for physical connectors) flows summing to zero."""
+    out = []
+    for members in conn_sets:
+        c0 = connectors[members[0]]
+        origin = "connect(" + ", ".join(members) + ")"
+        for m in members[1:]:
+            out.append(FlatEquation(connectors[m].pot, c0.pot, origin))
+        if c0.flow is not None:
+            out.append(FlatEquation(sp.Add(*[connectors[m].flw for m in members]),
+                                    sp.Integer(0), origin))
+    return out
+
+
+def detect_states(equations: list[FlatEquation], info: dict[str, VarInfo], inputs: dict
+                  ) -> tuple[list[str], list[FlatEquation]]:
+    """Pass: a variable under ``der()`` is a state (``info`` kind set to
+    ``"state"``); returns the states in order of appearance and the equations
+    with ``der(x)`` replaced by the symbol ``der(x)`` (an input's ``der(u)`` is
+    its slope)."""
     state_names: list[str] = []
     der_map = {}
     for eq in equations:
@@ -386,37 +420,81 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
             if name in inputs:
                 der_map[f] = sp.Symbol(f"der({name})")
                 continue
-            if name not in info or info[name].kind != "algebraic":
+            if name not in info or info[name].kind != "algebraic" and info[name].kind != "state":
                 raise ModelError(f"der({name}) in {eq.origin}: {name} is not a variable")
             if name not in state_names:
                 state_names.append(name)
             der_map[f] = der_symbol(name)
     for n in state_names:
         info[n].kind = "state"
-    # as declared (der() kept, for inspection and LaTeX); the solver gets der symbols
-    original = list(equations)
     if der_map:
         equations = [FlatEquation(e.lhs.xreplace(der_map), e.rhs.xreplace(der_map), e.origin)
                      for e in equations]
+    return state_names, list(equations)
 
-    if check_units:
-        from .units import check_units as _check_units
 
-        _check_units(equations, info, derived, events)
-
-    # alias elimination -------------------------------------------------
-    unknown_syms = {sp.Symbol(n) for n, v in info.items() if v.kind in ("algebraic", "state")}
-    uf = _UnionFind()
-    const_of: dict[str, float] = {}
-    has_state: dict[str, bool] = {}
-    redundant: list[FlatEquation] = []
-
+def _alias_rank(info):
     def rank(n):
         v = info[n]
         return (0 if v.kind == "state" else 1, n.count("."),
                 1 if ".p." in n or ".n." in n or n.rsplit(".", 2)[-2:-1] == ["flange"] else 0,
                 len(n), n)
+    return rank
 
+
+def _alias_pair(uf, const_of, has_state, info, rank, eq, a, b, s):
+    """One ``a = s*b`` equation: "alias", "redundant" or "keep"."""
+    ra, sa = uf.find(a)
+    rb, sb = uf.find(b)
+    if ra == rb:
+        return "redundant" if sa == s * sb else "keep"
+    st_a = has_state.get(ra, info[ra].kind == "state")
+    st_b = has_state.get(rb, info[rb].kind == "state")
+    # states are never aliased away (two states tied is a constraint: higher index)
+    if (st_a and st_b) or (st_a and rb in const_of) or (st_b and ra in const_of):
+        return "keep"
+    sign = sa * s * sb  # a = s b -> sa ra = s sb rb -> ra = sa*s*sb rb
+    if ra in const_of and rb in const_of:
+        # consistent: redundant; inconsistent: reported through the structure
+        return "keep" if abs(const_of[ra] - sign * const_of[rb]) > 0 else "redundant"
+    if rank(ra) <= rank(rb):  # the better-ranked root stays
+        uf.parent[rb] = (ra, sign)
+        new, old = ra, rb
+    else:
+        uf.parent[ra] = (rb, sign)
+        new, old = rb, ra
+    has_state[new] = st_a or st_b
+    if old in const_of:
+        const_of[new] = sign * const_of.pop(old)
+    return "alias"
+
+
+def _alias_const(uf, const_of, has_state, info, a, c):
+    """One ``a = c`` equation: "alias", "redundant" or "keep"."""
+    ra, sa = uf.find(a)
+    if has_state.get(ra, info[ra].kind == "state"):
+        return "keep"
+    val = sa * c
+    if ra in const_of:
+        return "redundant" if const_of[ra] == val else "keep"
+    const_of[ra] = val
+    return "alias"
+
+
+def eliminate_aliases(equations: list[FlatEquation], info: dict[str, VarInfo]):
+    """Pass: remove ``a = b``, ``a = -b`` and ``a = constant`` equations
+    (iterated to a fixpoint, since a substitution can reveal new ones).
+
+    Returns ``(aliases, kept, redundant)``: name -> replacement (its class
+    representative with sign, or a number), the remaining equations with the
+    aliases substituted, and the equations that repeated a known relation.
+    """
+    unknown_syms = {sp.Symbol(n) for n, v in info.items() if v.kind in ("algebraic", "state")}
+    uf = _UnionFind()
+    const_of: dict[str, float] = {}
+    has_state: dict[str, bool] = {}
+    redundant: list[FlatEquation] = []
+    rank = _alias_rank(info)
     pending = equations
     while True:
         kept = []
@@ -427,85 +505,31 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
                 kept.append(eq)
                 continue
             if form[0] == "pair":
-                _, a, b, s = form
-                ra, sa = uf.find(a)
-                rb, sb = uf.find(b)
-                if ra == rb:
-                    if sa == s * sb:
-                        redundant.append(eq)
-                    else:
-                        kept.append(eq)
-                    continue
-                st_a = has_state.get(ra, info[ra].kind == "state")
-                st_b = has_state.get(rb, info[rb].kind == "state")
-                if (st_a and st_b) or (st_a and rb in const_of) or (st_b and ra in const_of):
-                    kept.append(eq)
-                    continue
-                # a = s b -> sa ra = s sb rb -> ra = sa*s*sb rb
-                sign = sa * s * sb
-                if ra in const_of and rb in const_of:
-                    if abs(const_of[ra] - sign * const_of[rb]) > 0:
-                        kept.append(eq)  # inconsistent: report through structure
-                    else:
-                        redundant.append(eq)
-                    continue
-                # choose the new root: better rank wins
-                if rank(ra) <= rank(rb):
-                    uf.parent[rb] = (ra, sign)
-                    new, old, osign = ra, rb, sign
-                else:
-                    uf.parent[ra] = (rb, sign)
-                    new, old, osign = rb, ra, sign
-                has_state[new] = st_a or st_b
-                if old in const_of:
-                    const_of[new] = osign * const_of.pop(old)
+                how = _alias_pair(uf, const_of, has_state, info, rank, eq, *form[1:])
             else:
-                _, a, c = form
-                ra, sa = uf.find(a)
-                if has_state.get(ra, info[ra].kind == "state"):
-                    kept.append(eq)
-                    continue
-                val = sa * c
-                if ra in const_of:
-                    if const_of[ra] == val:
-                        redundant.append(eq)
-                    else:
-                        kept.append(eq)
-                    continue
-                const_of[ra] = val
-
+                how = _alias_const(uf, const_of, has_state, info, *form[1:])
+            if how == "keep":
+                kept.append(eq)
+            elif how == "redundant":
+                redundant.append(eq)
         if len(uf.parent) + len(const_of) == n_alias and len(kept) == len(pending):
             break
         rep0 = _alias_map(uf, const_of)
         pending = [FlatEquation(e.lhs.xreplace(rep0), e.rhs.xreplace(rep0), e.origin)
                    for e in kept]
-
     aliases = {str(k): v for k, v in _alias_map(uf, const_of).items()}
-    rep = {sp.Symbol(k): v for k, v in aliases.items()}
-    rep.update(derived_sub)  # the solver sees derived parameters as their expressions
-    # states are never aliased away: they win every alias class they are in
+    return aliases, kept, redundant
 
-    def sub(e):
-        e = sp.sympify(e)
-        return e.xreplace(rep) if rep else e
 
-    equations = [FlatEquation(sub(e.lhs), sub(e.rhs), e.origin) for e in kept]
-    for n in aliases:
-        info[n].kind = "alias"
-    events = [When(e.name, sub(e.guard), e.direction,
-                   {k: sub(v) for k, v in e.actions.items()},
-                   {k: sub(v) for k, v in e.reinit.items()},
-                   e.condition if e.condition is None else sub(e.condition), e.terminal)
-              for e in events]
-    assigns = [Assign(a.target, sub(a.expr), a.name) for a in assigns]
-
-    states = [n for n in state_names if n not in aliases]
-    algebraics = [n for n, v in info.items() if v.kind == "algebraic"]
-
-    # start values and guesses ----------------------------------------
+def start_values(names: list[str], start_raw: dict, params: dict, derived: dict,
+                 derived_sub: dict) -> tuple[dict[str, sp.Basic], dict[str, float]]:
+    """Pass: each unknown's start value (a number, a parameter named by string,
+    or an expression of parameters) and its numeric initial guess."""
     start: dict[str, sp.Basic] = {}
     guess: dict[str, float] = {}
-    for n in states + algebraics:
+    psyms = {sp.Symbol(k) for k in params}
+    pvals = {sp.Symbol(k): v for k, v in params.items()}
+    for n in names:
         raw = start_raw.get(n, (0.0, ""))
         val, cpath = raw if isinstance(raw, tuple) else (raw, "")
         if isinstance(val, str):
@@ -521,20 +545,18 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
             start[n] = start[n].xreplace(derived_sub)
         if start[n].is_number:
             guess[n] = float(start[n])
-        elif start[n].free_symbols <= {sp.Symbol(k) for k in params}:
-            guess[n] = float(start[n].subs({sp.Symbol(k): v for k, v in params.items()}))
+        elif start[n].free_symbols <= psyms:
+            guess[n] = float(start[n].subs(pvals))
         else:
             guess[n] = 0.0
+    return start, guess
 
-    flat = FlatSystem(
-        name=getattr(system, "_name", "system"), equations=equations,
-        original_equations=original, states=states, algebraics=algebraics,
-        parameters=params, discretes=discretes, inputs=inputs, aliases=aliases, info=info,
-        events=events, assigns=assigns, start=start, guess=guess,
-        connection_sets=conn_sets, component_paths=[c.path for c in comps],
-        redundant=redundant, derived=derived,
-        derived_resolved={k.name: v for k, v in derived_sub.items()},
-    )
+
+def structure(flat: FlatSystem, check: bool = True, index_reduction: bool = True
+              ) -> FlatSystem:
+    """Passes: structural analysis and, for a higher-index DAE, index
+    reduction (:mod:`fchv_dae.core.index_reduction`); returns the (possibly
+    reduced) system with its :class:`~fchv_dae.core.structure.Structure`."""
     from .structure import analyse
 
     st = analyse(flat, raise_errors=check and not index_reduction)
@@ -548,3 +570,69 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
         analyse(flat, raise_errors=True)
     flat.structure = st
     return flat
+
+
+def flatten(system: Component, check: bool = True, index_reduction: bool = True,
+            check_units: bool = True) -> FlatSystem:
+    """Flatten a component tree into a :class:`FlatSystem`.
+
+    The passes, in order: :func:`collect` (names, declarations, equations,
+    events), :func:`derived_parameters` (``bind()``), :func:`connection_sets`
+    and :func:`connection_equations`, :func:`detect_states`, the unit check
+    (:func:`fchv_dae.core.units.check_units`), :func:`eliminate_aliases`,
+    :func:`start_values` and :func:`structure` (analysis and index reduction).
+
+    A structurally higher-index DAE is reduced to index 1 (Pantelides plus
+    dummy derivatives) unless ``index_reduction`` is false. Raises
+    :class:`~fchv_dae.errors.ConnectorError` for an unconnected or mismatched
+    connector, the :class:`~fchv_dae.errors.StructureError` family for a DAE
+    that is not square, is structurally singular or (without reduction) has
+    index > 1 (when ``check`` is true), and :class:`~fchv_dae.errors.UnitError`
+    for a dimensionally inconsistent equation (``check_units``, see
+    :mod:`fchv_dae.core.units`).
+    """
+    c = collect(system)
+    info, params = c.info, c.params
+    derived, derived_sub = derived_parameters(c.comps, params, info)
+    conn_sets = connection_sets(c.comps, c.connectors, system.name)
+    equations = c.equations + connection_equations(conn_sets, c.connectors)
+    # as declared (der() kept, for inspection and LaTeX); the solver gets der symbols
+    original = list(equations)
+    state_names, equations = detect_states(equations, info, c.inputs)
+    if check_units:
+        from .units import check_units as _check_units
+
+        _check_units(equations, info, derived, c.events)
+    aliases, kept, redundant = eliminate_aliases(equations, info)
+
+    # substitution of the aliases (and of derived parameters, which the solver
+    # sees as their expressions); states win every alias class they are in
+    rep = {sp.Symbol(k): v for k, v in aliases.items()}
+    rep.update(derived_sub)
+
+    def sub(e):
+        e = sp.sympify(e)
+        return e.xreplace(rep) if rep else e
+
+    equations = [FlatEquation(sub(e.lhs), sub(e.rhs), e.origin) for e in kept]
+    for n in aliases:
+        info[n].kind = "alias"
+    events = [When(e.name, sub(e.guard), e.direction,
+                   {k: sub(v) for k, v in e.actions.items()},
+                   {k: sub(v) for k, v in e.reinit.items()},
+                   e.condition if e.condition is None else sub(e.condition), e.terminal)
+              for e in c.events]
+    assigns = [Assign(a.target, sub(a.expr), a.name) for a in c.assigns]
+    states = [n for n in state_names if n not in aliases]
+    algebraics = [n for n, v in info.items() if v.kind == "algebraic"]
+    start, guess = start_values(states + algebraics, c.start_raw, params, derived, derived_sub)
+
+    flat = FlatSystem(
+        name=c.name, equations=equations, original_equations=original, states=states,
+        algebraics=algebraics, parameters=params, discretes=c.discretes, inputs=c.inputs,
+        aliases=aliases, info=info, events=events, assigns=assigns, start=start, guess=guess,
+        connection_sets=conn_sets, component_paths=[k.path for k in c.comps],
+        redundant=redundant, derived=derived,
+        derived_resolved={k.name: v for k, v in derived_sub.items()},
+    )
+    return structure(flat, check, index_reduction)

@@ -221,24 +221,13 @@ def _n_comb(m, n):
     return comb(m, n)
 
 
-def reduce_index(flat, structure):
-    """Return an index-1 :class:`~fchv_dae.core.flatten.FlatSystem` equivalent to
-    the higher-index ``flat`` (whose :class:`Structure` has ``differentiate``).
+def differentiate(flat, diff: dict[int, int], variables: _Vars):
+    """Step 2: each equation ``i`` with its ``diff[i]`` time derivatives.
+    Returns ``{i: [e, e', ...]}`` and all equations (the original ones first)."""
+    from .flatten import FlatEquation
 
-    Raises :class:`~fchv_dae.errors.HigherIndexError` when no nonsingular
-    dummy-derivative choice exists (the constraints are degenerate at the start
-    values and for random values too).
-    """
-    from .flatten import FlatEquation, VarInfo
-
-    diff = dict(structure.differentiate)
-    variables = _Vars(list(flat.states) + list(flat.algebraics))
-    for s in flat.states:
-        variables.derivative(s)
     inputs = set(flat.inputs)
-
-    # 1-2. differentiate ------------------------------------------------
-    chains: dict[int, list[FlatEquation]] = {}
+    chains: dict[int, list] = {}
     equations = list(flat.equations)
     for i, k in sorted(diff.items()):
         e = flat.equations[i]
@@ -250,10 +239,11 @@ def reduce_index(flat, structure):
                                       e.origin, differentiated=j + 1))
         chains[i] = chain
         equations += chain[1:]
+    return chains, equations
 
-    present = set()
-    for e in equations:
-        present |= {s.name for s in e.residual.free_symbols if s.name in variables.of}
+
+def select_dummies(flat, diff, chains, variables: _Vars, present: set[str]) -> list[str]:
+    """Step 3: the dummy derivatives, stage by stage (see the module docstring)."""
     top: dict[str, int] = {}
     for n in present:
         base, k = variables.of[n]
@@ -267,10 +257,6 @@ def reduce_index(flat, structure):
         return (1 if vi is not None and vi.start_set else 0,
                 1 if st is not None and not st.is_number else 0)
 
-    def prefs_of(cols):
-        return [(0 if variables.of[c][1] >= 2 else 1, *antideriv_start(c)) for c in cols]
-
-    # 3. dummy derivatives, stage by stage --------------------------------
     vals = _values(flat)
     rng = np.random.default_rng(1993)
     dummies: list[str] = []
@@ -284,11 +270,11 @@ def reduce_index(flat, structure):
                            for c in selected if variables.of[c][1] >= 2})
         rows = [e.residual for e in rows_eq]
         cols = [c for c in cols if any(r.has(sp.Symbol(c)) for r in rows)]
-        prefs = prefs_of(cols)
-        sel = _choose(_jacobian(rows, cols, vals, 1.0), prefs, len(rows)) if cols else None
-        if sel is None and cols:
-            rv = _values(flat, rng)
-            sel = _choose(_jacobian(rows, cols, rv, 1.0), prefs, len(rows))
+        prefs = [(0 if variables.of[c][1] >= 2 else 1, *antideriv_start(c)) for c in cols]
+        sel = None
+        for v in (vals, _values(flat, rng)):  # start values, then random ones
+            if sel is None and cols:
+                sel = _choose(_jacobian(rows, cols, v, 1.0), prefs, len(rows))
         if sel is None:
             eqs = [str(e) for e in rows_eq]
             raise HigherIndexError(
@@ -299,14 +285,42 @@ def reduce_index(flat, structure):
                 eqs, cols)
         selected = [cols[j] for j in sel]
         dummies += selected
+    return dummies
 
-    # 4. the reduced system -----------------------------------------------
+
+def reduce_index(flat, structure):
+    """Return an index-1 :class:`~fchv_dae.core.flatten.FlatSystem` equivalent to
+    the higher-index ``flat`` (whose :class:`Structure` has ``differentiate``).
+
+    Raises :class:`~fchv_dae.errors.HigherIndexError` when no nonsingular
+    dummy-derivative choice exists (the constraints are degenerate at the start
+    values and for random values too).
+    """
+    diff = dict(structure.differentiate)
+    variables = _Vars(list(flat.states) + list(flat.algebraics))
+    for s in flat.states:
+        variables.derivative(s)
+    chains, equations = differentiate(flat, diff, variables)
+    present = set()
+    for e in equations:
+        present |= {s.name for s in e.residual.free_symbols if s.name in variables.of}
+    dummies = select_dummies(flat, diff, chains, variables, present)
+    red = IndexReduction(
+        original_index=structure.index,
+        differentiated=[(str(flat.equations[i]), k) for i, k in sorted(diff.items())],
+        dummy_derivatives=dummies)
+    return _assemble(flat, equations, variables, present, dummies, red)
+
+
+def _assemble(flat, equations, variables: _Vars, present: set[str], dummies: list[str], red):
+    """Step 4: states, algebraics and metadata of the reduced system."""
+    from .flatten import VarInfo
+    from .units import derivative_unit
+
     dummy_set = set(dummies)
-    unknowns = sorted(present | {n for n in variables.of if variables.of[n][1] == 0
-                                 and n in set(flat.states) | set(flat.algebraics)},
-                      key=lambda n: (variables.of[n][1], n))
-    states = [n for n in unknowns
-              if der_name(n) in present and der_name(n) not in dummy_set]
+    base_names = set(flat.states) | set(flat.algebraics)
+    unknowns = sorted(present | base_names, key=lambda n: (variables.of[n][1], n))
+    states = [n for n in unknowns if der_name(n) in present and der_name(n) not in dummy_set]
     state_set = set(states)
     der_of_states = {der_name(n) for n in states}
     order = {n: k for k, n in enumerate(list(flat.states) + list(flat.algebraics))}
@@ -314,38 +328,30 @@ def reduce_index(flat, structure):
     algebraics = [n for n in unknowns if n not in state_set and n not in der_of_states]
     algebraics.sort(key=lambda n: (order.get(n, len(order)), n))
 
-    info = dict(flat.info)
-    start = dict(flat.start)
-    guess = dict(flat.guess)
+    info, start, guess = dict(flat.info), dict(flat.start), dict(flat.guess)
     for n in unknowns:
         if n in info:
             continue
         base, k = variables.of[n]
-        b = flat.info[base]
-        unit = b.unit if b.unit in ("1", "") else f"({b.unit})/s" + (f"^{k}" if k > 1 else "")
-        kind = "dummy" if n in dummy_set else "algebraic"
+        prev = info[variables.name(base, k - 1)]
         what = "dummy derivative" if n in dummy_set else "derivative"
-        info[n] = VarInfo(n, kind, unit, f"{what} of {variables.name(base, k - 1)} "
-                          "(index reduction)", 0.0, (None, None), b.component)
+        info[n] = VarInfo(n, "dummy" if n in dummy_set else "algebraic",
+                          derivative_unit(prev.unit) if prev.unit.strip() else "",
+                          f"{what} of {prev.name} (index reduction)", 0.0, (None, None),
+                          prev.component)
         start[n] = sp.Float(0.0)
         guess[n] = 0.0
-    removed = [s for s in flat.states if s not in state_set]
-    added = [s for s in states if s not in set(flat.states)]
-    for n in removed:
+    red.states_removed = [s for s in flat.states if s not in state_set]
+    red.states_added = [s for s in states if s not in set(flat.states)]
+    for n in red.states_removed:
         info[n] = replace(info[n], kind="algebraic")
-        guess[n] = flat.guess.get(n, 0.0)
-    for n in added:
+    for n in red.states_added:
         info[n] = replace(info[n], kind="state")
     for ev in flat.events:
         bad = sorted(s.name for s in ev.reinit if s.name not in state_set)
         if bad:
             raise ModelError(f"event {ev.name!r} re-initialises {', '.join(bad)}, which the "
                              "index reduction computes from the constraints (not a state); "
-                             "re-initialise a state that is kept: "
-                             + ", ".join(states))
-    red = IndexReduction(
-        original_index=structure.index,
-        differentiated=[(str(flat.equations[i]), k) for i, k in sorted(diff.items())],
-        dummy_derivatives=dummies, states_removed=removed, states_added=added)
+                             "re-initialise a state that is kept: " + ", ".join(states))
     return replace(flat, equations=equations, states=states, algebraics=algebraics,
                    info=info, start=start, guess=guess, index_reduction=red)
