@@ -6,15 +6,15 @@ battery converter is two-way and regulates the bus voltage (500 V). Each has
 an efficiency (0.95, choice) whose loss is an output and an integrated energy.
 
 Connectors: lp, ln (low side Pin), hp, hn (high side Pin); the FC converter
-also has the signal p_ref [W] (power asked of the stack). Low-side current flows into lp; high-side
-current flows out of hp.
+also has the signal input p_ref [W] (RealInput: power asked of the stack).
+Low-side current flows into lp; high-side current flows out of hp.
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import POSITIVE, Component, Parameter, Pin, Port, RealInput, Variable, der
 
 
 class _TwoSided(Component):
@@ -53,11 +53,11 @@ class UnidirectionalConverter(_TwoSided):
     asks of the stack, ``p_low = max(p_ref, 0)``, and delivers ``p_high = eta*p_low``
     to the bus. The stack never sees a negative current."""
 
-    p_ref = Port(RealSignal, "power asked of the stack", unit="W")
+    p_ref = RealInput("power asked of the stack", unit="W")
 
     def equations(self):
         return super().equations() + [
-            sp.Eq(self.p_low, sp.Max(self.p_ref.u, 0)),
+            sp.Eq(self.p_low, sp.Max(self.p_ref, 0)),
             sp.Eq(self.p_high, self.eta * self.p_low),
         ]
 

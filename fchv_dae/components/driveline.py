@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Component, Flange, Parameter, Port, RealSignal, Variable
+from ..core import Component, Flange, Parameter, Port, RealInput, RealOutput, Variable
 
 
 class VariableRatioGear(Component):
@@ -17,14 +17,14 @@ class VariableRatioGear(Component):
 
     Paper Fig. 6/7: ``-1/30*u(1)+5`` with u the vehicle speed in km/h.
     ``w_a = ratio * w_b`` and ``tau_b = -ratio * tau_a`` (power conserved).
-    Connectors: flange_a (motor side), flange_b (wheel side), speed (RealSignal,
-    vehicle speed [m/s]), ratio_out (RealSignal).
+    Connectors: flange_a (motor side), flange_b (wheel side), speed (RealInput,
+    vehicle speed [m/s]), ratio_out (RealOutput: the variable ``ratio``).
     """
 
     flange_a = Port(Flange, "input (motor side)")
     flange_b = Port(Flange, "output (differential side)")
-    speed = Port(RealSignal, "vehicle speed", unit="m/s")
-    ratio_out = Port(RealSignal, "current ratio", unit="1")
+    speed = RealInput("vehicle speed", unit="m/s")
+    ratio_out = RealOutput("current ratio", of="ratio")
 
     ratio0 = Parameter(5.0, "1", "ratio at standstill (paper Fig. 7)")
     ratio_slope = Parameter(1 / 30, "h/km", "ratio decrease per km/h (paper Fig. 7)")
@@ -37,10 +37,9 @@ class VariableRatioGear(Component):
     def equations(self):
         return [
             sp.Eq(self.ratio, sp.Max(self.ratio0 - self.ratio_slope * self.kmh_per_mps
-                                     * self.speed.u, self.ratio_min)),
+                                     * self.speed, self.ratio_min)),
             sp.Eq(self.flange_a.w, self.ratio * self.flange_b.w),
             sp.Eq(self.flange_b.tau, -self.ratio * self.flange_a.tau),
-            sp.Eq(self.ratio_out.u, self.ratio),
         ]
 
 

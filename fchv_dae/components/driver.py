@@ -23,23 +23,33 @@ kp/ki = 2 s, anti-windup rate 2 1/s. The driver's vehicle estimates default to
 the paper's vehicle (700 kg + 2 wheels of 0.5 kg*m^2 at 0.3 m, Cd A rho/2 =
 0.24 kg/m, Crr m g = 61.8 N); the PI corrects any mismatch.
 
-Connectors: speed (RealSignal in, m/s), f_drive_max (RealSignal in, N),
-ap_out (RealSignal out). Input: v_ref (the schedule). State: xi [N].
+Connectors: speed (RealInput, m/s), f_drive_max (RealInput, N), ap_out
+(RealOutput: the variable ``ap``). Input: v_ref (the schedule). State: xi [N].
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Input, Parameter, Port, RealSignal, Variable, When, der
+from ..core import (
+    POSITIVE,
+    Component,
+    Input,
+    Parameter,
+    RealInput,
+    RealOutput,
+    Variable,
+    When,
+    der,
+)
 
 
 class Driver(Component):
     """PI driver with feed-forward; see the module docstring."""
 
-    speed = Port(RealSignal, "measured vehicle speed", unit="m/s")
-    f_drive_max = Port(RealSignal, "available traction force at the wheels", unit="N")
-    ap_out = Port(RealSignal, "accelerator/decelerator pedal AP", unit="1")
+    speed = RealInput("measured vehicle speed", unit="m/s")
+    f_drive_max = RealInput("available traction force at the wheels", unit="N")
+    ap_out = RealOutput("accelerator/decelerator pedal AP", of="ap")
     v_ref = Input(unit="m/s", description="drive schedule speed")
 
     kp = Parameter(1422.0, "N*s/m", "proportional gain (m_est/0.5 s; choice)", bounds=(0, None))
@@ -68,16 +78,15 @@ class Driver(Component):
     def equations(self):
         vr = self.v_ref
         return [
-            sp.Eq(self.error, vr - self.speed.u),
+            sp.Eq(self.error, vr - self.speed),
             sp.Eq(self.f_ff, self.m_est * der(vr) + self.c_aero_est * vr * sp.Abs(vr)
                   + self.f_roll_est * sp.tanh(vr / self.v_ff)),
             sp.Eq(self.f_demand, self.f_ff + self.kp * self.error + self.xi),
-            sp.Eq(self.f_sat, sp.Max(-self.f_brake_max, sp.Min(self.f_drive_max.u,
+            sp.Eq(self.f_sat, sp.Max(-self.f_brake_max, sp.Min(self.f_drive_max,
                                                              self.f_demand))),
             sp.Eq(der(self.xi), self.ki * self.error + self.k_aw * (self.f_sat - self.f_demand)),
-            sp.Eq(self.ap, sp.Piecewise((self.f_sat / self.f_drive_max.u, self.f_sat >= 0),
+            sp.Eq(self.ap, sp.Piecewise((self.f_sat / self.f_drive_max, self.f_sat >= 0),
                                         (self.f_sat / self.f_brake_max, True))),
-            sp.Eq(self.ap_out.u, self.ap),
         ]
 
     def events(self):

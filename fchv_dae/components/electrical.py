@@ -12,23 +12,43 @@ import sympy as sp
 from ..core import POSITIVE, Component, Discrete, Parameter, Pin, Port, Variable, When, der
 
 
-class OnePort(Component):
-    """Two-terminal element.
+class TwoPin(Component):
+    """Two pins and the voltage between them (no current relation).
 
-    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v, i [A] from p to n.
+    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v.
     """
 
     p = Port(Pin, "positive pin")
     n = Port(Pin, "negative pin")
     v = Variable(0.0, "V", "voltage drop p - n")
+
+    def equations(self):
+        return [sp.Eq(self.v, self.p.v - self.n.v)]
+
+
+class OnePort(TwoPin):
+    """Two-terminal element: the current entering p leaves by n.
+
+    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v, i [A] from p to n.
+    """
+
     i = Variable(0.0, "A", "current from p to n through the element")
 
     def equations(self):
-        return [
-            sp.Eq(self.v, self.p.v - self.n.v),
+        return super().equations() + [
             sp.Eq(0, self.p.i + self.n.i),
             sp.Eq(self.i, self.p.i),
         ]
+
+
+class GeneratorPort(TwoPin):
+    """Two-terminal source in generator convention: i [A] is the current
+    delivered out of p (``i = -p.i``), into the circuit and back by n."""
+
+    i = Variable(0.0, "A", "current delivered out of p")
+
+    def equations(self):
+        return [sp.Eq(self.p.i + self.n.i, 0), sp.Eq(self.i, -self.p.i)] + super().equations()
 
 
 class Ground(Component):

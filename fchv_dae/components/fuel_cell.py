@@ -30,8 +30,8 @@ without changing its value.
 
 Connectors: p, n (Pin; current delivered out of p). States: v_act [V],
 h2_mass [kg], e_h2 [J] (LHV energy of the hydrogen reacted), e_loss [J].
-Signals out: p_nominal [W], p_max [W] (datasheet nominal and maximum power
-scaled to N cells).
+Signals out (RealOutput on the variables): p_nominal_out = p_nominal [W],
+p_max_out = p_max [W] (datasheet nominal and maximum power scaled to N cells).
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ import math
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import POSITIVE, Parameter, Pin, Port, RealOutput, Variable, der
+from .electrical import GeneratorPort
 
 F_FARADAY = 96485.0  # C/mol (spec section 2)
 R_GAS = 8.3145  # J/(mol K)
@@ -85,7 +86,7 @@ def datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max):
     return na, r, i0
 
 
-class FuelCellStack(Component):
+class FuelCellStack(GeneratorPort):
     """PEM stack, generic detailed model. See the module docstring for equations.
 
     Defaults are the Simulink preset "PEMFC 6 kW 45 Vdc" (65 cells: 65 V at 0 A,
@@ -95,8 +96,8 @@ class FuelCellStack(Component):
 
     p = Port(Pin, "positive terminal")
     n = Port(Pin, "negative terminal")
-    p_nominal_out = Port(RealSignal, "nominal electrical power", unit="W")
-    p_max_out = Port(RealSignal, "maximum electrical power", unit="W")
+    p_nominal_out = RealOutput("nominal electrical power", of="p_nominal")
+    p_max_out = RealOutput("maximum electrical power", of="p_max")
 
     n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000))
     # per-cell calibration (datasheet form), from the 65-cell preset
@@ -205,10 +206,7 @@ class FuelCellStack(Component):
         en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R, self.e0, self.t0, self.ds)
         i, eps = self.i, self.i_smooth
         i_eff = (i + self.i0 + sp.sqrt((i - self.i0) ** 2 + eps**2)) / 2
-        return [
-            sp.Eq(self.p.i + self.n.i, 0),
-            sp.Eq(self.i, -self.p.i),
-            sp.Eq(self.v, self.p.v - self.n.v),
+        return super().equations() + [
             sp.Eq(self.e_oc, N * self.kc * en),
             sp.Eq(self.tafel, N * R * T / (z * self.alpha * F)),
             sp.Eq(self.i0, z * F * self.k_B * (p_h2 + p_o2) / (R * self.h_P)
@@ -224,6 +222,4 @@ class FuelCellStack(Component):
             sp.Eq(self.efficiency, 2 * F * self.v / (N * self.dH0)),
             sp.Eq(self.p_nominal, N * self.v_nom_cell * self.i_nom),
             sp.Eq(self.p_max, N * self.v_max_cell * self.i_max),
-            sp.Eq(self.p_nominal_out.u, self.p_nominal),
-            sp.Eq(self.p_max_out.u, self.p_max),
         ]

@@ -23,16 +23,28 @@ standstill and errs on the safe side by < w_eps^2/(2(w^2 + 4 k_cu dP))).
 The rotor inertia is lumped into the wheels so that motor, gear and wheels stay
 one rigid chain without a higher-index constraint.
 
-Connectors: p, n (Pin, DC side), flange (Flange, shaft), tau_ref (RealSignal,
-N*m), enable (RealSignal, 0/1), p_dc_max (RealSignal, W), t_max_out (RealSignal,
-envelope at the current speed), p_elec_out (RealSignal, W), w_out (RealSignal, rad/s).
+Connectors: p, n (Pin, DC side), flange (Flange, shaft), tau_ref (RealInput,
+N*m), enable (RealInput, 0/1), p_dc_max (RealInput, W); outputs (RealOutput on
+the variables t_max, p_elec, w): t_max_out (envelope at the current speed,
+N*m), p_elec_out (W), w_out (rad/s).
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Flange, Parameter, Pin, Port, RealSignal, Variable, der
+from ..core import (
+    POSITIVE,
+    Component,
+    Flange,
+    Parameter,
+    Pin,
+    Port,
+    RealInput,
+    RealOutput,
+    Variable,
+    der,
+)
 
 
 class PMSM(Component):
@@ -41,12 +53,12 @@ class PMSM(Component):
     p = Port(Pin, "DC +")
     n = Port(Pin, "DC -")
     flange = Port(Flange, "shaft")
-    tau_ref = Port(RealSignal, "torque reference", unit="N*m")
-    enable = Port(RealSignal, "enable (1) / disable (0)", unit="1")
-    p_dc_max = Port(RealSignal, "DC-link power limit: most electrical power drawn", unit="W")
-    t_max_out = Port(RealSignal, "torque envelope at the current speed", unit="N*m")
-    p_elec_out = Port(RealSignal, "electrical power drawn", unit="W")
-    w_out = Port(RealSignal, "shaft speed", unit="rad/s")
+    tau_ref = RealInput("torque reference", unit="N*m")
+    enable = RealInput("enable (1) / disable (0)", unit="1")
+    p_dc_max = RealInput("DC-link power limit: most electrical power drawn", unit="W")
+    t_max_out = RealOutput("torque envelope at the current speed", of="t_max")
+    p_elec_out = RealOutput("electrical power drawn", of="p_elec")
+    w_out = RealOutput("shaft speed", of="w")
 
     p_max = Parameter(35e3, "W", "rated power (paper Table 1)", bounds=POSITIVE)
     t_peak = Parameter(400.0, "N*m", "peak torque (read off paper Fig. 12; choice)",
@@ -73,8 +85,8 @@ class PMSM(Component):
 
     def equations(self):
         w_abs = sp.sqrt(self.w**2 + self.w_eps**2)
-        p_fixed = self.k_fe * w_abs + self.k_fw * self.w**2 + self.p_0 * self.enable.u
-        dp = sp.Max(self.p_dc_max.u - p_fixed, 0)
+        p_fixed = self.k_fe * w_abs + self.k_fw * self.w**2 + self.p_0 * self.enable
+        dp = sp.Max(self.p_dc_max - p_fixed, 0)
         return [
             sp.Eq(self.p.i + self.n.i, 0),
             sp.Eq(self.i_dc, self.p.i),
@@ -85,14 +97,11 @@ class PMSM(Component):
             sp.Eq(self.t_dc, 2 * dp / (self.w + sp.sqrt(self.w**2 + 4 * self.k_cu * dp
                                                         + self.w_eps**2))),
             sp.Eq(self.tau, sp.Max(-self.t_max, sp.Min(self.t_max, self.t_dc,
-                                                       self.tau_ref.u))),
+                                                       self.tau_ref))),
             sp.Eq(self.p_mech, self.tau * self.w),
             sp.Eq(self.p_loss, self.k_cu * self.tau**2 + self.k_fe * w_abs
-                  + self.k_fw * self.w**2 + self.p_0 * self.enable.u),
+                  + self.k_fw * self.w**2 + self.p_0 * self.enable),
             sp.Eq(self.p_elec, self.p_mech + self.p_loss),
             sp.Eq(self.p_elec, self.v_dc * self.i_dc),
             sp.Eq(der(self.e_loss), self.p_loss),
-            sp.Eq(self.t_max_out.u, self.t_max),
-            sp.Eq(self.p_elec_out.u, self.p_elec),
-            sp.Eq(self.w_out.u, self.w),
         ]

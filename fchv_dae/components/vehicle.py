@@ -36,7 +36,8 @@ from ..core import (
     Input,
     Parameter,
     Port,
-    RealSignal,
+    RealInput,
+    RealOutput,
     TFlange,
     Variable,
     der,
@@ -47,14 +48,14 @@ class Wheel(Component):
     """Wheel-tyre assembly with slip (one axle of the paper's Fig. 6).
 
     Connectors: flange (axle torque), body (TFlange to the vehicle body),
-    fz (RealSignal, normal load [N]), brake (RealSignal, friction brake torque
+    fz (RealInput, normal load [N]), brake (RealInput, friction brake torque
     command [N*m] >= 0). States: w [rad/s], e_slip [J], e_brake [J].
     """
 
     flange = Port(Flange, "axle")
     body = Port(TFlange, "contact with the vehicle body")
-    fz = Port(RealSignal, "normal load", unit="N")
-    brake = Port(RealSignal, "friction brake torque command", unit="N*m")
+    fz = RealInput("normal load", unit="N")
+    brake = RealInput("friction brake torque command", unit="N*m")
 
     Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
                    bounds=POSITIVE)
@@ -82,9 +83,9 @@ class Wheel(Component):
             sp.Eq(self.w, self.flange.w),
             sp.Eq(self.v, self.body.v),
             sp.Eq(self.slip, (self.re * self.w - self.v) / sp.sqrt(self.v**2 + self.v_eps**2)),
-            sp.Eq(self.fx, self.fz.u * self.D * sp.sin(self.C * sp.atan(
+            sp.Eq(self.fx, self.fz * self.D * sp.sin(self.C * sp.atan(
                 bk - self.E * (bk - sp.atan(bk))))),
-            sp.Eq(self.tau_brake, self.brake.u * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.tau_brake, self.brake * sp.tanh(self.w / self.w_brake)),
             sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
             sp.Eq(self.body.f, -self.fx),
             sp.Eq(der(self.e_slip), self.fx * (self.re * self.w - self.v)),
@@ -95,15 +96,15 @@ class Wheel(Component):
 class VehicleBody(Component):
     """Longitudinal vehicle dynamics, two-axle car (paper eqs. 4-5, Table 2).
 
-    Connectors: body (TFlange, sum of the tyre forces), speed_out (RealSignal,
-    m/s), fz_out (RealSignal, normal load per wheel [N]). Input: grade (rise
+    Connectors: body (TFlange, sum of the tyre forces), speed_out (RealOutput:
+    the state v [m/s]), fz_out (RealOutput, normal load per wheel [N]). Input: grade (rise
     over run, from the drive cycle). States: v [m/s], distance [m], e_aero,
     e_roll, e_grade [J].
     """
 
     body = Port(TFlange, "tyre contact forces")
-    speed_out = Port(RealSignal, "vehicle speed", unit="m/s")
-    fz_out = Port(RealSignal, "normal load per wheel", unit="N")
+    speed_out = RealOutput("vehicle speed", of="v")
+    fz_out = RealOutput("normal load per wheel", unit="N")
     grade = Input(unit="1", description="road grade (rise over run)")
 
     mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2)", bounds=POSITIVE)
@@ -142,8 +143,7 @@ class VehicleBody(Component):
             sp.Eq(der(self.e_aero), self.f_aero * v),
             sp.Eq(der(self.e_roll), self.f_roll * v),
             sp.Eq(der(self.e_grade), self.f_grade * v),
-            sp.Eq(self.speed_out.u, v),
-            sp.Eq(self.fz_out.u, m * self.g * sp.cos(self.beta) / self.n_wheels),
+            sp.Eq(self.fz_out, m * self.g * sp.cos(self.beta) / self.n_wheels),
         ]
 
 
@@ -161,8 +161,8 @@ class RigidWheel(Component):
 
     flange = Port(Flange, "axle")
     body = Port(TFlange, "contact with the vehicle body")
-    fz = Port(RealSignal, "normal load (unused without slip)", unit="N")
-    brake = Port(RealSignal, "friction brake torque command", unit="N*m")
+    fz = RealInput("normal load (unused without slip)", unit="N")
+    brake = RealInput("friction brake torque command", unit="N*m")
 
     Iw = Parameter(1.0, "kg*m^2", "inertia of the axle's two wheel-tyre assemblies "
                    "(paper Table 2: 0.5 each)", bounds=POSITIVE)
@@ -182,7 +182,7 @@ class RigidWheel(Component):
             sp.Eq(self.w, self.flange.w),
             sp.Eq(self.v, self.body.v),
             sp.Eq(self.re * self.w, self.v),
-            sp.Eq(self.tau_brake, self.brake.u * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.tau_brake, self.brake * sp.tanh(self.w / self.w_brake)),
             sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
             sp.Eq(self.body.f, -self.fx),
             sp.Eq(self.e_slip, 0),

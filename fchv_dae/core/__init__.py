@@ -9,7 +9,7 @@ from .casadi_backend import (
     simulate,
 )
 from .component import Component, System
-from .connectors import Connector, Flange, Pin, Port, RealSignal, TFlange
+from .connectors import Connector, Flange, Pin, Port, RealInput, RealOutput, RealSignal, TFlange
 from .events import Assign, When, hysteresis
 from .flatten import FlatEquation, FlatSystem, VarInfo, flatten
 from .results import save_netcdf
@@ -19,7 +19,8 @@ from .symbols import POSITIVE, Discrete, Input, Parameter, Variable, der, time
 __all__ = [
     "analyse", "Assign", "cached_model", "compile_model", "CompiledModel", "Component",
     "Connector", "der", "Discrete", "Flange", "FlatEquation", "FlatSystem", "flatten",
-    "hysteresis", "Input", "Parameter", "Pin", "Port", "POSITIVE", "RealSignal", "save_netcdf",
+    "hysteresis", "Input", "Parameter", "Pin", "Port", "POSITIVE", "RealInput", "RealOutput",
+    "RealSignal", "save_netcdf",
     "simulate", "SolverOptions", "Structure", "System", "TFlange", "time", "Variable", "VarInfo",
     "When",
 ]

@@ -92,6 +92,13 @@ class TFlange(Connector):
     domain = "translational"
 
 
+def _delegate(op):
+    def f(self, *args):
+        return getattr(self.pot, op)(*args)
+    f.__name__ = op
+    return f
+
+
 class RealSignal(Connector):
     """Causal-free signal connector: one potential ``u`` and no flow.
 
@@ -104,6 +111,37 @@ class RealSignal(Connector):
     potential = ("u", "", "signal value")
     flow = None
     domain = "signal"
+    #: "input" / "output" for a :class:`RealInput` / :class:`RealOutput` port,
+    #: None for a plain (undirected) signal
+    direction: str | None = None
+    #: for a RealOutput on a declared variable: that variable's name
+    of: str | None = None
+
+    @property
+    def pot(self) -> sp.Symbol:
+        """The signal's symbol: ``path.u``; for a directional port the port's
+        own path (the connector is the variable), or the variable it outputs."""
+        if self.of is not None:
+            p = self._owner.path
+            return sp.Symbol(f"{p}.{self.of}" if p else self.of)
+        if self.direction is not None:
+            return sp.Symbol(self.path)
+        return sp.Symbol(f"{self.path}.u")
+
+    def __getattr__(self, item):
+        if item == "u":
+            return self.pot
+        return super().__getattr__(item)
+
+    # a directional signal is used in equations as the variable it is
+    def _sympy_(self):
+        return self.pot
+
+    for _op in ("__add__", "__radd__", "__sub__", "__rsub__", "__mul__", "__rmul__",
+                "__truediv__", "__rtruediv__", "__pow__", "__rpow__", "__neg__", "__pos__",
+                "__abs__", "__lt__", "__le__", "__gt__", "__ge__"):
+        locals()[_op] = _delegate(_op)
+    del _op
 
     @property
     def flw(self):  # pragma: no cover - signals have no flow
@@ -113,6 +151,9 @@ class RealSignal(Connector):
 class Port:
     """Declares a connector of a component: ``p = Port(Pin)``; a signal takes its
     unit here: ``speed = Port(RealSignal, "vehicle speed", unit="m/s")``."""
+
+    direction: str | None = None
+    of: str | None = None
 
     def __init__(self, cls: type[Connector], description: str = "", unit: str | None = None):
         self.cls = cls
@@ -132,5 +173,40 @@ class Port:
             return self
         conns = obj.__dict__.setdefault("_connectors", {})
         if self.name not in conns:
-            conns[self.name] = self.cls(obj, self.name, self.unit)
+            con = self.cls(obj, self.name, self.unit)
+            if self.direction is not None:
+                con.direction, con.of, con.description = self.direction, self.of, \
+                    self.description
+            conns[self.name] = con
         return conns[self.name]
+
+
+class RealInput(Port):
+    """A signal input where the connector is the variable (Modelica's RealInput):
+    ``speed = RealInput("vehicle speed", unit="m/s")``, used in equations as
+    ``self.speed`` (``self.speed.u`` is the same symbol, ``path.speed``).
+
+    It connects to :class:`RealOutput` and plain :class:`RealSignal` ports.
+    """
+
+    direction = "input"
+
+    def __init__(self, description: str = "", unit: str | None = None):
+        super().__init__(RealSignal, description, unit)
+
+
+class RealOutput(Port):
+    """A signal output where the connector is the variable (Modelica's RealOutput).
+
+    ``y = RealOutput("speed", unit="m/s")`` declares a new variable ``path.y``
+    that the component's equations define (``Eq(self.y, ...)``);
+    ``p_out = RealOutput("power", of="p_elec")`` makes the declared variable
+    ``p_elec`` itself the connector (no copy equation; its unit is the
+    variable's). At most one output drives a connection set.
+    """
+
+    direction = "output"
+
+    def __init__(self, description: str = "", unit: str | None = None, of: str | None = None):
+        super().__init__(RealSignal, description, unit)
+        self.of = of

@@ -309,6 +309,26 @@ def _declare(out: Collected, comp: Component, lname: str, d) -> None:
         out.start_raw[full] = (val, cpath)
 
 
+def _declare_connector(out: Collected, comp: Component, con: Connector) -> None:
+    """The variables of a connector (none for a RealOutput on a declared variable)."""
+    if getattr(con, "of", None) is not None:
+        d = comp.declarations().get(con.of)
+        if not isinstance(d, Variable):
+            raise ModelError(f"{type(comp).__name__}: RealOutput {con._name!r} outputs "
+                             f"{con.of!r}, which is not a Variable of the component")
+        return
+    if getattr(con, "direction", None) is not None:  # the connector is the variable
+        full = con.pot.name
+        out.info[full] = VarInfo(full, "algebraic", con.potential[1],
+                                 f"{con.description} ({con.direction})", 0.0, (None, None),
+                                 comp.path)
+        return
+    for (vn, unit, desc) in [q for q in (con.potential, con.flow) if q is not None]:
+        full = f"{con.path}.{vn}"
+        out.info[full] = VarInfo(full, "algebraic", unit, f"{desc} ({con.path})", 0.0,
+                                 (None, None), comp.path)
+
+
 def collect(system: Component) -> Collected:
     """Pass 1: hierarchical names; every declaration, connector variable,
     equation and event of every component."""
@@ -318,10 +338,7 @@ def collect(system: Component) -> Collected:
             _declare(out, comp, lname, d)
         for con in comp.connectors().values():
             out.connectors[con.path] = con
-            for (vn, unit, desc) in [q for q in (con.potential, con.flow) if q is not None]:
-                full = f"{con.path}.{vn}"
-                out.info[full] = VarInfo(full, "algebraic", unit, f"{desc} ({con.path})", 0.0,
-                                         (None, None), comp.path)
+            _declare_connector(out, comp, con)
         out.equations += [_equation(comp, eq, system.name) for eq in comp.equations()]
         for ev in comp.events():
             (out.events if isinstance(ev, When) else out.assigns).append(ev)
@@ -374,6 +391,10 @@ def connection_sets(comps, connectors: dict[str, Connector], system_name: str = 
         kinds = {type(connectors[m]) for m in members}
         if len(kinds) > 1:
             raise ConnectorError(f"connection set {members} mixes connector kinds {kinds}")
+        outs = [m for m in members if getattr(connectors[m], "direction", None) == "output"]
+        if len(outs) > 1:
+            raise ConnectorError(f"connection set {members}: outputs {', '.join(outs)} all "
+                                 "drive one signal; connect one output to the inputs")
     # an unconnected signal is fine
     unconnected = [m[0] for m in sets.values() if len(m) == 1
                    and connectors[m[0]].flow is not None]

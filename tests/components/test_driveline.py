@@ -30,7 +30,7 @@ def test_ratio_schedule_and_power(bench, v_kmh):
     expected = 5.0 - v_kmh / 30.0
     # ideal algebraic gear: only float rounding of 1/30 * 3.6 / 3.6
     assert g["ratio"] == pytest.approx(expected, rel=1e-12)
-    assert float(ds["gear.ratio_out.u"].values[-1]) == pytest.approx(expected, rel=1e-12)
+    assert float(ds["gear.ratio"].values[-1]) == pytest.approx(expected, rel=1e-12)
     assert g["flange_a.w"] == pytest.approx(expected * W_B, rel=1e-12)
     assert g["flange_b.tau"] == pytest.approx(expected * TAU_A, rel=1e-12)
     power = g["flange_a.tau"] * g["flange_a.w"] + g["flange_b.tau"] * g["flange_b.w"]

@@ -21,8 +21,9 @@ from ..components.test_equations import bench  # battery + 1.3 A load + ground
 # regression reference: a change of the model that alters them must update them
 # on purpose (and the CHANGELOG).
 # parameters: 102 + the stack's named Nernst constants e0, t0, ds, the atmosphere p_atm and
-# the i0 scale s_i0 (units check)
-PAPER_COUNTS = {"states": 22, "algebraics": 68, "aliases": 93, "equations": 90,
+# the i0 scale s_i0 (units check); aliases: 93 - 8 copy equations of signal outputs
+# (RealOutput on the variable itself: gear, body, driver, motor x3, stack x2)
+PAPER_COUNTS = {"states": 22, "algebraics": 68, "aliases": 85, "equations": 90,
                 "parameters": 107, "derived": 6, "discretes": 9, "inputs": 2, "guards": 18}
 
 
