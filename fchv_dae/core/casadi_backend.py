@@ -344,6 +344,14 @@ class CompiledModel:
                 bad = [self.z_names[i] for i in worst if i < len(self.z_names)]
         except Exception:  # noqa: BLE001 - diagnostics must not mask the error
             pass
+        red = getattr(self.flat, "index_reduction", None)
+        if red is not None and cls is SimulationError:
+            msg += (f". The model was index-reduced with a fixed choice of dummy derivatives "
+                    f"({', '.join(red.dummy_derivatives)}; states kept: "
+                    f"{', '.join(self.x_names)}); that choice fails where its constraint "
+                    "Jacobian turns singular (a Cartesian pendulum that keeps its height as "
+                    "the state, at the bottom of its swing); dynamic state selection is not "
+                    "implemented")
         raise cls(f"{msg}; mode {self._mode(d)}; suspicious variables: {bad}",
                   time=float(t), mode=self._mode(d), variables=bad)
 
@@ -618,7 +626,13 @@ class CompiledModel:
                     nudged = False
                 # keep trial points away from the ends so the bracket shrinks
                 m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
-                xm, zzm = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a, m - a)
+                try:
+                    xm, zzm = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a, m - a)
+                except RuntimeError as exc:
+                    self._raise(f"IDAS failed while locating event {self.event_names[k]!r} "
+                                f"on [{t0 + a:.9g}, {t0 + m:.9g}] s: "
+                                f"{str(exc).splitlines()[-1]}", t0 + a, d, xa, zza, p,
+                                u_at(t0 + a), du)
                 gm_all = self._guards(xm, zzm, p, d, u_at(t0 + m), du, t0 + m)
                 fm = s[k] * gm_all[k]
                 if fm > 0:

@@ -156,3 +156,14 @@ def test_reduction_is_reported_by_inspect():
     assert "index 2 -> 1" in txt
     assert "dummy derivatives" in txt and ("der(b.w)" in txt or "der(a.w)" in txt)
     assert "d/dt: b.w = a.w" in txt or "d/dt: a.w = b.w" in txt
+
+
+def test_static_choice_that_turns_singular_is_explained():
+    from fchv_dae.errors import SimulationError
+
+    # started at 1.2 rad, |x| > |y|: the height is kept as the state, which cannot
+    # determine x where x = 0 (the bottom of the swing)
+    s = System("pend", p=Pendulum(theta0=1.2))
+    assert flatten(s).states == ["p.y", "p.vy"]
+    with pytest.raises(SimulationError, match="index-reduced with a fixed choice of dummy"):
+        compile_model(s).simulate(np.linspace(0, 2, 21))
