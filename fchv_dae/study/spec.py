@@ -300,8 +300,8 @@ def parse_constraint(
     >>> margin, sense, bound = parse_constraint("soc_final - soc_initial >= -0.01")
     >>> sense, bound
     ('>=', -0.01)
-    >>> margin.evaluate({"soc_final": 0.695, "soc_initial": 0.7}) > 0
-    True
+    >>> round(margin.evaluate({"soc_final": 0.695, "soc_initial": 0.7}), 6)  # 0.695-0.7+0.01
+    0.005
     """
     node = _parse_ast(text, where)
     if not (isinstance(node, ast.Compare) and len(node.ops) == 1):

@@ -10,6 +10,7 @@ from fchv_dae.core import (
     POSITIVE,
     Component,
     Flange,
+    Input,
     Parameter,
     Port,
     System,
@@ -167,3 +168,32 @@ def test_static_choice_that_turns_singular_is_explained():
     assert flatten(s).states == ["p.y", "p.vy"]
     with pytest.raises(SimulationError, match="index-reduced with a fixed choice of dummy"):
         compile_model(s).simulate(np.linspace(0, 2, 21))
+
+
+class _Follower(Component):
+    """A mass on a spring to ground whose position is prescribed by a time table
+    (index 3: the constraint x = pos(t) is differentiated twice, through the input)."""
+
+    m = Parameter(2.0, "kg", "mass", bounds=POSITIVE)
+    k = Parameter(3.0, "N/m", "spring to ground")
+    pos = Input(unit="m", description="prescribed position")
+    x = Variable(0.0, "m", "position")
+    v = Variable(0.0, "m/s", "velocity")
+    f = Variable(0.0, "N", "force that imposes the motion")
+    e = Variable(0.0, "J", "work done by that force")
+
+    def equations(self):
+        return [sp.Eq(der(self.x), self.v), sp.Eq(self.m * der(self.v), self.f - self.k * self.x),
+                sp.Eq(self.x, self.pos), sp.Eq(der(self.e), self.f * self.v)]
+
+
+def test_constraint_through_an_input():
+    s = System("s", a=_Follower())
+    s.a.set_table("pos", [0.0, 1.0], [0.0, 2.0])  # x = 2 t: v = 2, f = k x = 6 t
+    flat = flatten(s)
+    assert flat.structure.reduction.original_index == 3 and flat.states == ["a.e"]
+    t = np.linspace(0.0, 1.0, 9)
+    ds = compile_model(s).simulate(t)
+    np.testing.assert_allclose(ds["a.v"].values, 2.0, atol=1e-9)
+    np.testing.assert_allclose(ds["a.f"].values, 6.0 * t, atol=1e-8)
+    np.testing.assert_allclose(ds["a.e"].values, 6.0 * t**2, atol=1e-8)  # int f v dt
