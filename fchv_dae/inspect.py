@@ -104,6 +104,9 @@ class Report:
                  f"{st.loop_sizes or 'none'}"]
         if getattr(st, "reduction", None) is not None:
             lines += st.reduction.text()
+        unknown = sorted(n for n, v in self.flat.info.items() if v.unit == "")
+        if unknown:
+            lines.append("unit not declared (dimension not checked): " + ", ".join(unknown))
         if st.problem:
             lines.append("PROBLEM: " + st.problem.splitlines()[0])
             if st.problem_equations:

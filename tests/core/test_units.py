@@ -136,3 +136,19 @@ def test_paper_vehicle_declares_every_unit():
     flat = flatten(fd.vehicles.paper_fchv())
     unknown = sorted(n for n, v in flat.info.items() if v.unit == "")
     assert not unknown, unknown
+
+
+def test_inspect_lists_undeclared_units():
+    from fchv_dae.inspect import Report
+
+    class Loose(Component):
+        u = Port(RealSignal, "a signal without a unit")
+        x = Variable(0.0, "1", "copy")
+
+        def equations(self):
+            return [sp.Eq(self.x, self.u.u)]
+
+    s = System("s", a=_Src(), b=Loose())
+    s.connect(s.a.y, s.b.u)
+    txt = Report(flatten(s)).structure_text()
+    assert "unit not declared (dimension not checked): b.u.u" in txt
