@@ -623,7 +623,9 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
     if check_units:
         from .units import check_units as _check_units
 
-        _check_units(equations, info, derived, c.events)
+        starts = {n: sp.Symbol(f"{cp}.{v}" if cp else v) if isinstance(v, str) else v
+                  for n, (v, cp) in c.start_raw.items() if isinstance(v, str | sp.Basic)}
+        _check_units(equations, info, derived, c.events, starts)
     aliases, kept, redundant = eliminate_aliases(equations, info)
 
     # substitution of the aliases (and of derived parameters, which the solver

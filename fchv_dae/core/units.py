@@ -213,12 +213,16 @@ def unit_table(info: dict) -> dict[str, str]:
     return units
 
 
-def check_units(equations, info: dict, bindings: dict | None = None, events=()) -> None:
+def check_units(equations, info: dict, bindings: dict | None = None, events=(),
+                starts: dict | None = None) -> None:
     """Dimensional check of flattened ``equations`` (``lhs``, ``rhs``, ``origin``,
-    ``text()``), parameter ``bindings`` (name -> expression) and event guards
-    and re-initialisations; the first inconsistency raises
+    ``text()``), parameter ``bindings`` (name -> expression), event guards and
+    re-initialisations, and start values given as expressions (``starts``:
+    variable name -> expression); the first inconsistency raises
     :class:`~fchv_dae.errors.UnitError`."""
     units = unit_table(info)
+    for name, expr in (starts or {}).items():
+        check_equation(sp.Symbol(name), expr, units, f"start value of {name}")
     for e in equations:
         check_equation(e.lhs, e.rhs, units, e.origin, _short(e.text()))
     for name, expr in (bindings or {}).items():

@@ -152,3 +152,20 @@ def test_inspect_lists_undeclared_units():
     s.connect(s.a.y, s.b.u)
     txt = Report(flatten(s)).structure_text()
     assert "unit not declared (dimension not checked): b.u.u" in txt
+
+
+def test_start_value_parameter_must_match_the_variable():
+    class Cap(Capacitor):
+        i0 = Parameter(0.0, "A", "a current")
+        v = Variable("i0", "V", "voltage drop p - n")  # start from a current: wrong
+
+    with pytest.raises(UnitError, match=r"start value of c.v.*\[V\].*\[A\]"):
+        flatten(_rc_with_cap(Cap()))
+
+
+def _rc_with_cap(cap):
+    s = System("s", src=ConstantVoltage(V=1.0), r=Resistor(), c=cap, gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.c.n, s.src.n, s.gnd.p)
+    return s
