@@ -274,7 +274,7 @@ def select_dummies(flat, diff, chains, variables: _Vars, present: set[str]) -> l
         sel = None
         for v in (vals, _values(flat, rng)):  # start values, then random ones
             if sel is None and cols:
-                sel = _choose(_jacobian(rows, cols, v, 1.0), prefs, len(rows))
+                sel = _choose(_jacobian(rows, cols, v, 0.0 if v is vals else 1.0), prefs, len(rows))
         if sel is None:
             eqs = [str(e) for e in rows_eq]
             raise HigherIndexError(
