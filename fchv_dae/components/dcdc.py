@@ -14,7 +14,15 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Parameter, Pin, Port, RealInput, Variable, der
+from ..core import (
+    Component,
+    Parameter,
+    Pin,
+    Port,
+    RealInput,
+    Variable,
+    der,
+)
 
 
 class _TwoSided(Component):
@@ -31,7 +39,7 @@ class _TwoSided(Component):
     p_low = Variable(0.0, "W", "low-side power (into the converter)")
     p_high = Variable(0.0, "W", "high-side power (out to the bus)")
     p_loss = Variable(0.0, "W", "conversion loss p_low - p_high")
-    e_loss = Variable(0.0, "J", "conversion loss energy")
+    e_loss = Variable(0.0, "J", "conversion loss energy", energy="loss")
 
     def equations(self):
         return [
@@ -72,8 +80,8 @@ class BidirectionalConverter(_TwoSided):
     ``p_low - p_high`` is >= 0 in both directions.
     """
 
-    v_bus = Parameter(500.0, "V", "regulated DC bus voltage (paper Table 1)", bounds=POSITIVE)
-    p_smooth = Parameter(50.0, "W", "width of the direction blend (choice)", bounds=POSITIVE)
+    v_bus = Parameter(500.0, "V", "regulated DC bus voltage (paper Table 1)", bounds=(10.0, 2000.0))
+    p_smooth = Parameter(50.0, "W", "width of the direction blend (choice)", bounds=(1e-3, 1e4))
 
     def equations(self):
         s = (1 + sp.tanh(self.p_high / self.p_smooth)) / 2

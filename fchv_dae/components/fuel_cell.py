@@ -31,7 +31,10 @@ without changing its value.
 Connectors: p, n (Pin; current delivered out of p). States: v_act [V],
 h2_mass [kg], e_h2 [J] (LHV energy of the hydrogen reacted), e_loss [J].
 Signals out (RealOutput on the variables): p_nominal_out = p_nominal [W],
-p_max_out = p_max [W] (datasheet nominal and maximum power scaled to N cells).
+p_max_out = p_max [W] (datasheet nominal and maximum power scaled to N cells)
+and, for model-based controllers, the static polarisation curve
+``V(i) = E_oc - N A ln(i/i0) - N r_cell i`` (e_oc, tafel, i0, r) and the
+hydrogen LHV power per ampere ``N dH0/(2F)`` [V].
 """
 
 from __future__ import annotations
@@ -40,8 +43,7 @@ import math
 
 import sympy as sp
 
-from ..core import POSITIVE, Parameter, Pin, Port, RealOutput, Variable, der
-from .electrical import GeneratorPort
+from ..core import Component, Constant, Parameter, Pin, Port, RealOutput, Variable, der
 
 F_FARADAY = 96485.0  # C/mol (spec section 2)
 R_GAS = 8.3145  # J/(mol K)
@@ -86,7 +88,7 @@ def datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max):
     return na, r, i0
 
 
-class FuelCellStack(GeneratorPort):
+class FuelCellStack(Component):
     """PEM stack, generic detailed model. See the module docstring for equations.
 
     Defaults are the Simulink preset "PEMFC 6 kW 45 Vdc" (65 cells: 65 V at 0 A,
@@ -98,22 +100,31 @@ class FuelCellStack(GeneratorPort):
     n = Port(Pin, "negative terminal")
     p_nominal_out = RealOutput("nominal electrical power", of="p_nominal")
     p_max_out = RealOutput("maximum electrical power", of="p_max")
+    e_oc_out = RealOutput("open-circuit voltage E_oc (static curve, for controllers)",
+                          of="e_oc")
+    tafel_out = RealOutput("Tafel slope N*A (static curve)", of="tafel")
+    i0_out = RealOutput("exchange current i0 (static curve)", of="i0")
+    r_out = RealOutput("ohmic resistance N*r_cell (static curve)", unit="ohm")
+    v_lhv_out = RealOutput("hydrogen LHV power per ampere N dH0/(2F)", unit="V")
 
-    n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000))
+    n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000),
+                        integer=True)
     # per-cell calibration (datasheet form), from the 65-cell preset
     r_cell = Parameter(0.07833 / 65, "ohm", "ohmic resistance per cell (preset R_ohm/65)",
-                       bounds=(0.0, None))
-    i_nom = Parameter(133.3, "A", "nominal current (preset datasheet)", bounds=POSITIVE)
-    v_nom_cell = Parameter(45.0 / 65, "V", "cell voltage at nominal current (preset)")
-    i_max = Parameter(225.0, "A", "maximum current (preset datasheet)", bounds=POSITIVE)
-    v_max_cell = Parameter(37.0 / 65, "V", "cell voltage at maximum current (preset)")
+                       bounds=(0.0, 1.0))
+    i_nom = Parameter(133.3, "A", "nominal current (preset datasheet)", bounds=(1e-3, 1e4))
+    v_nom_cell = Parameter(45.0 / 65, "V", "cell voltage at nominal current (preset)",
+                           bounds=(0.1, 1.3))
+    i_max = Parameter(225.0, "A", "maximum current (preset datasheet)", bounds=(1e-3, 1e4))
+    v_max_cell = Parameter(37.0 / 65, "V", "cell voltage at maximum current (preset)",
+                           bounds=(0.1, 1.3))
     td = Parameter(1.0, "s", "response time Td of the activation voltage (preset ~1 s)",
-                   bounds=POSITIVE)
-    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice)", bounds=POSITIVE)
+                   bounds=(1e-3, 100.0))
+    i_smooth = Parameter(1e-3, "A", "width of the smooth max(i, i0) (choice)", bounds=(1e-9, 1.0))
     # gas conditions (preset nominal) and calibrated electrochemical constants
-    T = Parameter(338.15, "K", "stack temperature (preset 65 degC)", bounds=POSITIVE)
-    p_fuel = Parameter(1.5, "bar", "fuel supply pressure (preset)", bounds=POSITIVE)
-    p_air = Parameter(1.0, "bar", "air supply pressure (preset)", bounds=POSITIVE)
+    T = Parameter(338.15, "K", "stack temperature (preset 65 degC)", bounds=(273.15, 473.15))
+    p_fuel = Parameter(1.5, "bar", "fuel supply pressure (preset)", bounds=(0.1, 10.0))
+    p_air = Parameter(1.0, "bar", "air supply pressure (preset)", bounds=(0.1, 10.0))
     x_h2 = Parameter(0.9995, "1", "H2 fraction in fuel (preset 99.95 %)", bounds=(0.0, 1.0))
     y_o2 = Parameter(0.21, "1", "O2 fraction in air (preset 21 %)", bounds=(0.0, 1.0))
     w_h2o = Parameter(0.01, "1", "H2O fraction in air (preset 1 %)", bounds=(0.0, 1.0))
@@ -121,41 +132,42 @@ class FuelCellStack(GeneratorPort):
                      bounds=(0.0, 0.999))
     u_o2 = Parameter(0.601, "1", "O2 utilisation at nominal current: 60000RTNi/(2zF P V y) "
                      "with 300 lpm air (preset)", bounds=(0.0, 0.999))
-    z = Parameter(2.0, "1", "electrons per H2 molecule", bounds=POSITIVE)
-    kc = Parameter(1.0, "1", "voltage constant at nominal conditions (calibrated)")
-    alpha = Parameter(0.5, "1", "charge transfer coefficient (calibrated)", bounds=POSITIVE)
-    dG = Parameter(0.0, "J/mol", "activation energy barrier (calibrated)")
-    F = Parameter(F_FARADAY, "C/mol", "Faraday constant", bounds=POSITIVE)
-    R = Parameter(R_GAS, "J/(mol*K)", "gas constant", bounds=POSITIVE)
-    k_B = Parameter(K_BOLTZMANN, "J/K", "Boltzmann constant", bounds=POSITIVE)
-    h_P = Parameter(H_PLANCK, "J*s", "Planck constant", bounds=POSITIVE)
-    dH0 = Parameter(DH0_LHV, "J/mol", "H2 lower heating value", bounds=POSITIVE)
-    M_H2 = Parameter(M_H2, "kg/mol", "molar mass of H2", bounds=POSITIVE)
-    e0 = Parameter(E0_CELL, "V", "reversible cell voltage at 25 degC (generic model)",
-                   bounds=POSITIVE)
-    t0 = Parameter(T0_CELL, "K", "reference temperature of e0 (generic model)",
-                   bounds=POSITIVE)
-    ds = Parameter(DS_REACTION, "J/(mol*K)", "entropy term of the Nernst voltage's "
-                   "temperature slope (generic model: -44.43)")
-    p_atm = Parameter(ATM, "bar", "one atmosphere: the gas pressures enter in atm "
-                      "(generic model)", bounds=POSITIVE)
-    s_i0 = Parameter(1.0, "J", "dimensional scale of the empirical i0 formula (choice: "
-                     "1 J keeps the generic model's value)", bounds=POSITIVE)
+    z = Parameter(2.0, "1", "electrons per H2 molecule", bounds=(1.0, 4.0))
+    kc = Parameter(1.0, "1", "voltage constant at nominal conditions (calibrated)",
+                   bounds=(0.1, 2.0))
+    alpha = Parameter(0.5, "1", "charge transfer coefficient (calibrated)", bounds=(0.01, 1.0))
+    dG = Parameter(0.0, "J/mol", "activation energy barrier (calibrated)", bounds=(-1e6, 1e6))
+    F = Constant(F_FARADAY, "C/mol", "Faraday constant")
+    R = Constant(R_GAS, "J/(mol*K)", "gas constant")
+    k_B = Constant(K_BOLTZMANN, "J/K", "Boltzmann constant")
+    h_P = Constant(H_PLANCK, "J*s", "Planck constant")
+    dH0 = Constant(DH0_LHV, "J/mol", "H2 lower heating value")
+    M_H2 = Constant(M_H2, "kg/mol", "molar mass of H2")
+    e0 = Constant(E0_CELL, "V", "reversible cell voltage at 25 degC (generic model)")
+    t0 = Constant(T0_CELL, "K", "reference temperature of e0 (generic model)")
+    ds = Constant(DS_REACTION, "J/(mol*K)", "entropy term of the Nernst voltage's "
+                  "temperature slope (generic model: -44.43)")
+    p_atm = Constant(ATM, "bar", "one atmosphere: the gas pressures enter in atm "
+                     "(generic model)")
+    s_i0 = Constant(1.0, "J", "dimensional scale of the empirical i0 formula (choice: "
+                    "1 J keeps the generic model's value)")
 
-    i = Variable(0.0, "A", "stack current delivered")
-    v = Variable(65.0, "V", "stack voltage V_fc")
+    i = Variable(0.0, "A", "stack current delivered", role="i_fc")
+    v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc")
     v_act = Variable(0.0, "V", "activation voltage (first-order lag, Td/3)")
     e_oc = Variable(65.0, "V", "open-circuit voltage E_oc")
     tafel = Variable(1.56, "V", "stack Tafel slope N*A")
     i0 = Variable(0.29, "A", "exchange current i0")
-    p_elec = Variable(0.0, "W", "electrical power V_fc*i")
+    p_elec = Variable(0.0, "W", "electrical power V_fc*i", role="p_fc")
     n_h2 = Variable(0.0, "mol/s", "hydrogen reacted N*i/(2F)")
-    h2_mass = Variable(0.0, "kg", "hydrogen consumed (integral of N*i*M_H2/(2F))")
-    e_h2 = Variable(0.0, "J", "LHV energy of the hydrogen consumed")
-    e_loss = Variable(0.0, "J", "stack losses (LHV in - electrical out)")
+    h2_mass = Variable(0.0, "kg", "hydrogen consumed (integral of N*i*M_H2/(2F))",
+                       role="h2_mass", combine="sum")
+    e_h2 = Variable(0.0, "J", "LHV energy of the hydrogen consumed", energy="supply")
+    e_loss = Variable(0.0, "J", "stack losses (LHV in - electrical out)", energy="loss")
     efficiency = Variable(0.5, "1", "stack efficiency (LHV) 2F V_fc/(N dH0)")
-    p_nominal = Variable(6000.0, "W", "nominal power N*v_nom_cell*i_nom")
-    p_max = Variable(8000.0, "W", "maximum power N*v_max_cell*i_max")
+    p_nominal = Variable(6000.0, "W", "nominal power N*v_nom_cell*i_nom",
+                         metric="fc_nominal_power_w")
+    p_max = Variable(8000.0, "W", "maximum power N*v_max_cell*i_max", metric="fc_max_power_w")
 
     @classmethod
     def from_datasheet(cls, n_cells, v0, v1, i_nom, v_nom, i_max, v_max, *, T=338.15,
@@ -206,7 +218,10 @@ class FuelCellStack(GeneratorPort):
         en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R, self.e0, self.t0, self.ds)
         i, eps = self.i, self.i_smooth
         i_eff = (i + self.i0 + sp.sqrt((i - self.i0) ** 2 + eps**2)) / 2
-        return super().equations() + [
+        return [
+            sp.Eq(self.p.i + self.n.i, 0),
+            sp.Eq(self.i, -self.p.i),
+            sp.Eq(self.v, self.p.v - self.n.v),
             sp.Eq(self.e_oc, N * self.kc * en),
             sp.Eq(self.tafel, N * R * T / (z * self.alpha * F)),
             sp.Eq(self.i0, z * F * self.k_B * (p_h2 + p_o2) / (R * self.h_P)
@@ -222,4 +237,6 @@ class FuelCellStack(GeneratorPort):
             sp.Eq(self.efficiency, 2 * F * self.v / (N * self.dH0)),
             sp.Eq(self.p_nominal, N * self.v_nom_cell * self.i_nom),
             sp.Eq(self.p_max, N * self.v_max_cell * self.i_max),
+            sp.Eq(self.r_out, N * self.r_cell),
+            sp.Eq(self.v_lhv_out, N * self.dH0 / (2 * F)),
         ]

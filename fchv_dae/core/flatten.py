@@ -33,7 +33,7 @@ from ..errors import ConnectorError, ModelError, ParameterError
 from .component import Component
 from .connectors import Connector
 from .events import Assign, When
-from .symbols import Discrete, Input, Parameter, Variable, der
+from .symbols import Constant, Declaration, Discrete, Input, Parameter, Variable, der
 
 
 def _bindings(comps, params: dict, info: dict):
@@ -97,6 +97,13 @@ class VarInfo:
     #: the start value was set on the instance (the variable's own value or the
     #: parameter it names): the index reduction prefers to keep such a state
     start_set: bool = False
+    #: declared meaning (see :class:`~fchv_dae.core.symbols.Declaration`)
+    role: str = ""
+    combine: str = ""
+    energy: str = ""
+    metric: str = ""
+    integer: bool = False
+    constant: bool = False
 
 
 @dataclass
@@ -249,6 +256,21 @@ def _numeric(value, where: str):
             raise ParameterError(f"parameter {where} = {value!r} is not finite")
         return v
     raise ParameterError(f"parameter {where} = {value!r} is not a number")
+
+
+def _declared_meaning(comps, info: dict[str, VarInfo]) -> None:
+    """Copy each declaration's role, energy role, metric, integer and constant marks
+    into its :class:`VarInfo` (the layers above the core read only these)."""
+    for comp in comps:
+        for lname, d in comp.declarations().items():
+            full = f"{comp.path}.{lname}" if comp.path else lname
+            if full not in info or not isinstance(d, Declaration):
+                continue
+            vi = info[full]
+            vi.role, vi.combine, vi.energy = d.role, d.combine, d.energy
+            vi.metric, vi.integer = d.metric, d.integer
+            vi.constant = isinstance(d, Constant)
+
 
 
 # ---------------------------------------------------------------------------
@@ -614,6 +636,7 @@ def flatten(system: Component, check: bool = True, index_reduction: bool = True,
     """
     c = collect(system)
     info, params = c.info, c.params
+    _declared_meaning(c.comps, info)
     derived, derived_sub = derived_parameters(c.comps, params, info)
     conn_sets = connection_sets(c.comps, c.connectors, system.name)
     equations = c.equations + connection_equations(conn_sets, c.connectors)

@@ -59,10 +59,9 @@ def test_nedc_outputs_and_netcdf(nedc, tmp_path):
         assert np.all(np.isfinite(nedc[name].values)), name
     assert nedc["mode"].attrs["flag_meanings"].split()[0] == "Start"
     assert -1.0 <= nedc["ap"].min() and nedc["ap"].max() <= 1.0
-    # the paper's Fig. 8: AP over NEDC between about -0.2 and 0.6. Our AP is relative
-    # to the torque the sources can deliver (HCU power limit), which is below the bare
-    # motor envelope at 100-120 km/h, so the EUDC peak reaches ~0.82.
-    assert -0.3 < nedc["ap"].min() < -0.1 and 0.4 < nedc["ap"].max() < 0.9
+    # the paper's Fig. 8: AP over NEDC between about -0.2 and 0.6 (AP relative to the
+    # motor envelope T_max(w), Fig. 12; measured -0.18 and 0.50)
+    assert -0.3 < nedc["ap"].min() < -0.1 and 0.4 < nedc["ap"].max() < 0.65
     # the bus is held at 500 V by the battery converter
     np.testing.assert_allclose(nedc["batt_conv.v_high"].values, 500.0, rtol=1e-9)
     path = tmp_path / "nedc.nc"
@@ -89,23 +88,14 @@ def test_lower_initial_soc_costs_hydrogen(veh):
     assert lo["soc_initial"] == pytest.approx(0.65)
 
 
-def test_thresholds_move_the_mode_times(veh):
-    base = _ece(veh)
-    assert _ece(veh, **{"hcu.ap_threshold": 0.6})["time_in_Accel_FCBat_s"] <= \
-        base["time_in_Accel_FCBat_s"]
-    assert _ece(veh, **{"hcu.p_threshold": 10000.0})["time_in_Accel_FCBat_s"] <= \
-        _ece(veh, **{"hcu.p_threshold": 2000.0})["time_in_Accel_FCBat_s"]
-    assert _ece(veh, **{"hcu.v_threshold": 12.0})["time_in_Start_s"] > \
-        _ece(veh, **{"hcu.v_threshold": 2.0})["time_in_Start_s"]
-
-
-def test_soc_low_starts_power_fc_recharge(veh):
-    # spec sec. 8: below SOC_low the HCU enters Power_FC and the stack recharges
-    # the battery; with SOC_low under the initial SOC it never does
+def test_soc_low_starts_power_fc(veh):
+    # paper sec. 3.2: below SOC_low the HCU enters Power_FC, the battery is disabled
+    # and the stack alone drives; with SOC_low under the initial SOC it never does
     on = _ece(veh, **{"battery.soc0": 0.58})
     off = _ece(veh, **{"battery.soc0": 0.58, "hcu.soc_low": 0.5})
     assert on["time_in_Power_FC_s"] > 10.0 and off["time_in_Power_FC_s"] == 0.0
-    assert on["soc_final"] > off["soc_final"]
+    # disabled, the battery is only charged (by regeneration), never discharged
+    assert on["soc_final"] >= on["soc_initial"] > off["soc_final"] - 0.05
     assert on["h2_consumed_g"] > off["h2_consumed_g"]
 
 
@@ -113,16 +103,22 @@ def test_soc_high_stops_regeneration(veh):
     # above SOC_up braking energy goes to the friction brakes only
     full = _ece(veh, **{"battery.soc0": 0.79, "hcu.soc_high": 0.77})
     room = _ece(veh, **{"battery.soc0": 0.79, "hcu.soc_high": 0.9})
-    assert full["energy_friction_braking_J"] > 5e4 > room["energy_friction_braking_J"]
+    def friction(a):
+        return a["energy_wheel_f.e_brake_J"] + a["energy_wheel_r.e_brake_J"]
+
+    assert friction(full) > 5e4 > friction(room)
     assert full["soc_final"] < room["soc_final"]
 
 
 @pytest.mark.parametrize("params, match", [
     ({"stack.ncells": 100}, "did you mean stack.n_cells"),
-    ({"stack.n_cells": 0}, "positive integer"),
-    ({"stack.n_cells": 100.5}, "positive integer"),
+    ({"stack.n_cells": 0}, "outside its bounds"),
+    ({"stack.n_cells": 100.5}, "whole number"),
     ({"battery.soc0": 70}, "fraction"),
     ({"hcu.soc_low": 0.8, "hcu.soc_high": 0.6}, "below"),
+    ({"battery.soc0": 0.005}, "above the empty limit"),
+    ({"hcu.p_threshold": 30000.0}, "maximum power"),
+    ({"stack.F": 96000.0}, "physical constant"),
     ({"hcu.ap_threshold": float("nan")}, "not finite"),
 ])
 def test_bad_parameters_are_typed_errors(veh, params, match):

@@ -27,13 +27,15 @@ def test_rigid_tyres_on_nedc(rigid):
     a = ds.attrs
     assert a["trace_rmse_kmh"] < 1.0
     assert a["energy_balance_error"] < 1e-6
-    assert a["energy_loss_tyre_slip_J"] == 0.0
+    assert a["energy_wheel_f.e_slip_J"] == 0.0 and a["energy_wheel_r.e_slip_J"] == 0.0
     re = 0.3
     np.testing.assert_allclose(ds["wheel_f.w"].values * re, ds["body.v"].values,
                                rtol=0, atol=1e-9)
-    # without the slip loss (8.6 kJ at defaults) but with twice the wheel inertia the
-    # hydrogen stays within 1 % of the slip model's 34.565 g
-    assert a["h2_consumed_g"] == pytest.approx(34.565, rel=0.01)
+    # without the slip loss but with twice the wheel inertia, the hydrogen stays
+    # within 1 % of the slip model's, and the road load is the same to 1e-4
+    slip = fd.simulate(fd.vehicles.paper_fchv(), "NEDC").attrs
+    assert a["h2_consumed_g"] == pytest.approx(slip["h2_consumed_g"], rel=0.01)
+    assert a["energy_load_J"] == pytest.approx(slip["energy_load_J"], rel=1e-4)
 
 
 def test_unknown_tyre_model():
