@@ -90,3 +90,11 @@ class StudyError(FchvError, ValueError):
 
 class UnitError(ModelError):
     """A unit string pint cannot read, or a dimensionally inconsistent equation."""
+
+
+class StudyInterrupted(FchvError):
+    """A study stopped by Ctrl-C or SIGTERM; ``code`` is the exit code (130 or 143)."""
+
+    def __init__(self, message: str, code: int = 130):
+        super().__init__(message)
+        self.code = code
