@@ -88,6 +88,10 @@ class StudyError(FchvError, ValueError):
     """A study file or study object is invalid."""
 
 
+class UnitError(ModelError):
+    """A unit string pint cannot read, or a dimensionally inconsistent equation."""
+
+
 class StudyInterrupted(FchvError):
     """A study stopped by Ctrl-C or SIGTERM; ``code`` is the exit code (130 or 143)."""
 

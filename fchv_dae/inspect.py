@@ -2,8 +2,8 @@
 
 >>> import fchv_dae as fd
 >>> rep = fd.inspect(fd.vehicles.paper_fchv())
->>> rep.counts()["states"] > 0
-True
+>>> rep.flat.structure.index, "body.v" in rep.flat.states
+(1, True)
 """
 
 from __future__ import annotations
@@ -136,6 +136,11 @@ class Report:
                  f"matched equations: {len(st.matching)} of {n_eq}",
                  f"BLT blocks: {len(st.blocks)}; algebraic loops (sizes): "
                  f"{st.loop_sizes or 'none'}"]
+        if getattr(st, "reduction", None) is not None:
+            lines += st.reduction.text()
+        unknown = sorted(n for n, v in self.flat.info.items() if v.unit == "")
+        if unknown:
+            lines.append("unit not declared (dimension not checked): " + ", ".join(unknown))
         if st.problem:
             lines.append("PROBLEM: " + st.problem.splitlines()[0])
             if st.problem_equations:

@@ -23,7 +23,7 @@ from .components.driver import Driver
 from .components.electrical import Ground
 from .components.fuel_cell import FuelCellStack
 from .components.motor import PMSM
-from .components.vehicle import VehicleBody, Wheel
+from .components.vehicle import RigidWheel, VehicleBody, Wheel
 from .core import System
 from .errors import ParameterError
 from .hcu import EnergyController
@@ -109,7 +109,7 @@ def _controller(controller) -> EnergyController:
                          "(fchv controllers), an EnergyController subclass or an instance")
 
 
-def paper_fchv(n_cells: int = 117, controller="hcu") -> FCHV:
+def paper_fchv(n_cells: int = 117, controller="hcu", tyres: str = "slip") -> FCHV:
     """The paper's FCHV (Table 1, Table 2, Fig. 9).
 
     ``controller``: a registered name (``"hcu"``, the paper's HCU, default;
@@ -117,7 +117,15 @@ def paper_fchv(n_cells: int = 117, controller="hcu") -> FCHV:
     :class:`~fchv_dae.hcu.EnergyController` subclass or instance. Its parameters
     are reached under its registered name (``hcu.ap_threshold``,
     ``ecms.s0``), or ``controller.`` for an unregistered one.
+
+    ``tyres``: ``"slip"`` (default: a Pacejka tyre per axle, wheel speed and
+    vehicle speed are two states) or ``"rigid"`` (no slip: four wheels of the
+    paper's Iw roll with the body; a higher-index DAE reduced by the core).
     """
+    wheels = {"slip": Wheel, "rigid": RigidWheel}
+    if tyres not in wheels:
+        raise ParameterError(f"paper_fchv(tyres={tyres!r}): tyres must be one of "
+                             f"{', '.join(map(repr, wheels))}")
     ctrl = _controller(controller)
     cname = type(ctrl).controller_name or "controller"
     v = FCHV(
@@ -129,8 +137,8 @@ def paper_fchv(n_cells: int = 117, controller="hcu") -> FCHV:
         motor=PMSM(),
         gear=VariableRatioGear(),
         diff=Differential(),
-        wheel_f=Wheel(),
-        wheel_r=Wheel(),
+        wheel_f=wheels[tyres](),
+        wheel_r=wheels[tyres](),
         body=VehicleBody(),
         driver=Driver(),
         gnd_fc=Ground(),

@@ -12,23 +12,43 @@ import sympy as sp
 from ..core import POSITIVE, Component, Discrete, Parameter, Pin, Port, Variable, When, der
 
 
-class OnePort(Component):
-    """Two-terminal element.
+class TwoPin(Component):
+    """Two pins and the voltage between them (no current relation).
 
-    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v, i [A] from p to n.
+    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v.
     """
 
     p = Port(Pin, "positive pin")
     n = Port(Pin, "negative pin")
     v = Variable(0.0, "V", "voltage drop p - n")
+
+    def equations(self):
+        return [sp.Eq(self.v, self.p.v - self.n.v)]
+
+
+class OnePort(TwoPin):
+    """Two-terminal element: the current entering p leaves by n.
+
+    Connectors: p, n (Pin). Variables: v [V] = p.v - n.v, i [A] from p to n.
+    """
+
     i = Variable(0.0, "A", "current from p to n through the element")
 
     def equations(self):
-        return [
-            sp.Eq(self.v, self.p.v - self.n.v),
+        return super().equations() + [
             sp.Eq(0, self.p.i + self.n.i),
             sp.Eq(self.i, self.p.i),
         ]
+
+
+class GeneratorPort(TwoPin):
+    """Two-terminal source in generator convention: i [A] is the current
+    delivered out of p (``i = -p.i``), into the circuit and back by n."""
+
+    i = Variable(0.0, "A", "current delivered out of p")
+
+    def equations(self):
+        return [sp.Eq(self.p.i + self.n.i, 0), sp.Eq(self.i, -self.p.i)] + super().equations()
 
 
 class Ground(Component):
@@ -114,6 +134,8 @@ class HysteresisSwitch(OnePort):
     v_high = Parameter(6.0, "V", "sensed voltage above which the switch opens")
     v_low = Parameter(4.0, "V", "sensed voltage below which the switch closes")
     R_on = Parameter(0.0, "ohm", "on-resistance", bounds=(0.0, None))
+    r_scale = Parameter(1.0, "ohm", "scale of the open-state equation r_scale*i = 0 "
+                        "(choice: 1 ohm)", bounds=POSITIVE)
     closed = Discrete(1, "1", "switch state (1 closed, 0 open)", labels={0: "open", 1: "closed"})
     v_sense = Variable(0.0, "V", "sensed voltage")
 
@@ -123,7 +145,7 @@ class HysteresisSwitch(OnePort):
             sp.Eq(self.s_p.i, 0),
             sp.Eq(self.s_n.i, 0),
             sp.Eq(self.v_sense, self.s_p.v - self.s_n.v),
-            sp.Eq(0, c * (self.v - self.R_on * self.i) + (1 - c) * self.i),
+            sp.Eq(0, c * (self.v - self.R_on * self.i) + (1 - c) * self.r_scale * self.i),
         ]
 
     def events(self):

@@ -7,10 +7,11 @@ Spec: ``shared/spec/MODEL.md`` section 2.
 Equations (per stack of N cells)::
 
     P_H2  = (1 - U_fH2) x P_fuel          P_O2 = (1 - U_fO2) y P_air
-    P_H2O = (w + 2 y U_fO2) P_air          (pressures in atm)
-    En    = 1.229 + (T - 298.15)(-44.43/(zF)) + RT/(zF) ln(P_H2 sqrt(P_O2) / P_H2O)
+    P_H2O = (w + 2 y U_fO2) P_air          (pressures in atm: p/p_atm)
+    En    = E0 + (T - T0) dS/(zF) + RT/(zF) ln(P_H2 sqrt(P_O2) / P_H2O)
+            (E0 = 1.229 V, T0 = 298.15 K, dS = -44.43 J/(mol K))
     E_oc  = N Kc En                        A = RT/(z alpha F)
-    i0    = z F k (P_H2 + P_O2)/(R h) exp(-dG/(RT))
+    i0    = z F k (P_H2 + P_O2)/(R h) exp(-dG/(RT)) * s_i0
     Td/3 dv_act/dt = N A ln(max(i, i0)/i0) - v_act        (activation lag)
     V_fc  = E_oc - v_act - N r_cell i
     n_H2  = N i/(2F)  [mol/s],  dm_H2/dt = n_H2 M_H2,  eta = 2F V_fc/(N dH0)
@@ -23,11 +24,16 @@ and ``dG`` are calibrated from the datasheet points by
 ``(i + i0 + sqrt((i - i0)^2 + eps^2))/2`` (eps = ``i_smooth``) so that the
 voltage at zero current is E_oc without a logarithm of zero.
 
+The i0 formula of the generic model is empirical: with the pressures in atm
+as numbers it gives A/J, so ``s_i0 = 1 J`` makes it dimensionally whole
+without changing its value.
+
 Connectors: p, n (Pin; current delivered out of p). States: v_act [V],
 h2_mass [kg], e_h2 [J] (LHV energy of the hydrogen reacted), e_loss [J].
-Signals out: p_nominal [W], p_max [W] (datasheet nominal and maximum power
-scaled to N cells) and, for model-based controllers, the static polarisation
-curve ``V(i) = E_oc - N A ln(i/i0) - N r_cell i`` (e_oc, tafel, i0, r) and the
+Signals out (RealOutput on the variables): p_nominal_out = p_nominal [W],
+p_max_out = p_max [W] (datasheet nominal and maximum power scaled to N cells)
+and, for model-based controllers, the static polarisation curve
+``V(i) = E_oc - N A ln(i/i0) - N r_cell i`` (e_oc, tafel, i0, r) and the
 hydrogen LHV power per ampere ``N dH0/(2F)`` [V].
 """
 
@@ -37,16 +43,7 @@ import math
 
 import sympy as sp
 
-from ..core import (
-    Component,
-    Constant,
-    Parameter,
-    Pin,
-    Port,
-    RealSignal,
-    Variable,
-    der,
-)
+from ..core import Component, Constant, Parameter, Pin, Port, RealOutput, Variable, der
 
 F_FARADAY = 96485.0  # C/mol (spec section 2)
 R_GAS = 8.3145  # J/(mol K)
@@ -57,18 +54,23 @@ M_H2 = 2.016e-3  # kg/mol
 ATM = 1.01325  # bar per atm
 
 
-def _gas(p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2):
+def _gas(p_fuel_bar, p_air_bar, x, y, w, u_h2, u_o2, p_atm=ATM):
     """Partial pressures P_H2, P_O2, P_H2O [atm] (numbers or sympy expressions)."""
-    pf, pa = p_fuel_bar / ATM, p_air_bar / ATM
+    pf, pa = p_fuel_bar / p_atm, p_air_bar / p_atm
     p_h2 = (1 - u_h2) * x * pf
     p_o2 = (1 - u_o2) * y * pa
     p_h2o = (w + 2 * y * u_o2) * pa
     return p_h2, p_o2, p_h2o
 
 
-def _nernst(T, p_h2, p_o2, p_h2o, z, F, R):
+E0_CELL = 1.229  # V, reversible cell voltage at 25 degC
+T0_CELL = 298.15  # K
+DS_REACTION = -44.43  # J/(mol K), entropy term of the generic model
+
+
+def _nernst(T, p_h2, p_o2, p_h2o, z, F, R, e0=E0_CELL, t0=T0_CELL, ds=DS_REACTION):
     """Nernst voltage per cell [V] (numbers or sympy expressions)."""
-    return (1.229 + (T - 298.15) * (-44.43 / (z * F))
+    return (e0 + (T - t0) * (ds / (z * F))
             + R * T / (z * F) * sp.log(p_h2 * sp.sqrt(p_o2) / p_h2o))
 
 
@@ -96,13 +98,14 @@ class FuelCellStack(Component):
 
     p = Port(Pin, "positive terminal")
     n = Port(Pin, "negative terminal")
-    p_nominal_out = Port(RealSignal, "nominal electrical power [W]")
-    p_max_out = Port(RealSignal, "maximum electrical power [W]")
-    e_oc_out = Port(RealSignal, "open-circuit voltage E_oc [V] (static curve, for controllers)")
-    tafel_out = Port(RealSignal, "Tafel slope N*A [V] (static curve)")
-    i0_out = Port(RealSignal, "exchange current i0 [A] (static curve)")
-    r_out = Port(RealSignal, "ohmic resistance N*r_cell [ohm] (static curve)")
-    v_lhv_out = Port(RealSignal, "hydrogen LHV power per ampere N dH0/(2F) [V]")
+    p_nominal_out = RealOutput("nominal electrical power", of="p_nominal")
+    p_max_out = RealOutput("maximum electrical power", of="p_max")
+    e_oc_out = RealOutput("open-circuit voltage E_oc (static curve, for controllers)",
+                          of="e_oc")
+    tafel_out = RealOutput("Tafel slope N*A (static curve)", of="tafel")
+    i0_out = RealOutput("exchange current i0 (static curve)", of="i0")
+    r_out = RealOutput("ohmic resistance N*r_cell (static curve)", unit="ohm")
+    v_lhv_out = RealOutput("hydrogen LHV power per ampere N dH0/(2F)", unit="V")
 
     n_cells = Parameter(65, "1", "number of cells N (design variable)", bounds=(1, 1000),
                         integer=True)
@@ -140,6 +143,14 @@ class FuelCellStack(Component):
     h_P = Constant(H_PLANCK, "J*s", "Planck constant")
     dH0 = Constant(DH0_LHV, "J/mol", "H2 lower heating value")
     M_H2 = Constant(M_H2, "kg/mol", "molar mass of H2")
+    e0 = Constant(E0_CELL, "V", "reversible cell voltage at 25 degC (generic model)")
+    t0 = Constant(T0_CELL, "K", "reference temperature of e0 (generic model)")
+    ds = Constant(DS_REACTION, "J/(mol*K)", "entropy term of the Nernst voltage's "
+                  "temperature slope (generic model: -44.43)")
+    p_atm = Constant(ATM, "bar", "one atmosphere: the gas pressures enter in atm "
+                     "(generic model)")
+    s_i0 = Constant(1.0, "J", "dimensional scale of the empirical i0 formula (choice: "
+                    "1 J keeps the generic model's value)")
 
     i = Variable(0.0, "A", "stack current delivered", role="i_fc")
     v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc")
@@ -165,9 +176,14 @@ class FuelCellStack(Component):
         """Build a stack from datasheet points (stack voltages at 0 A, 1 A, nominal and
         maximum current), calibrating Kc, alpha and dG at the given gas conditions.
 
+        The calibrated transfer coefficient gives back the datasheet's stack
+        Tafel slope ``N A = N R T / (z alpha F)`` (1.5609 V, see
+        :func:`datasheet_extraction`):
+
         >>> s = FuelCellStack.from_datasheet(65, 65, 63, 133.3, 45, 225, 37)
-        >>> round(s.value("kc") * 0 + s.value("n_cells"))
-        65
+        >>> n, t, alpha = s.value("n_cells"), s.value("T"), s.value("alpha")
+        >>> round(n * R_GAS * t / (2 * alpha * F_FARADAY), 4)
+        1.5609
         """
         na, r, i0 = datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max)
         z = 2.0
@@ -198,8 +214,8 @@ class FuelCellStack(Component):
     def equations(self):
         N, T, z, F, R = self.n_cells, self.T, self.z, self.F, self.R
         p_h2, p_o2, p_h2o = _gas(self.p_fuel, self.p_air, self.x_h2, self.y_o2, self.w_h2o,
-                                 self.u_h2, self.u_o2)
-        en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R)
+                                 self.u_h2, self.u_o2, self.p_atm)
+        en = _nernst(T, p_h2, p_o2, p_h2o, z, F, R, self.e0, self.t0, self.ds)
         i, eps = self.i, self.i_smooth
         i_eff = (i + self.i0 + sp.sqrt((i - self.i0) ** 2 + eps**2)) / 2
         return [
@@ -209,7 +225,7 @@ class FuelCellStack(Component):
             sp.Eq(self.e_oc, N * self.kc * en),
             sp.Eq(self.tafel, N * R * T / (z * self.alpha * F)),
             sp.Eq(self.i0, z * F * self.k_B * (p_h2 + p_o2) / (R * self.h_P)
-                  * sp.exp(-self.dG / (R * T))),
+                  * sp.exp(-self.dG / (R * T)) * self.s_i0),
             sp.Eq(self.td / 3 * der(self.v_act), self.tafel * sp.log(i_eff / self.i0)
                   - self.v_act),
             sp.Eq(self.v, self.e_oc - self.v_act - N * self.r_cell * i),
@@ -221,11 +237,6 @@ class FuelCellStack(Component):
             sp.Eq(self.efficiency, 2 * F * self.v / (N * self.dH0)),
             sp.Eq(self.p_nominal, N * self.v_nom_cell * self.i_nom),
             sp.Eq(self.p_max, N * self.v_max_cell * self.i_max),
-            sp.Eq(self.p_nominal_out.u, self.p_nominal),
-            sp.Eq(self.p_max_out.u, self.p_max),
-            sp.Eq(self.e_oc_out.u, self.e_oc),
-            sp.Eq(self.tafel_out.u, self.tafel),
-            sp.Eq(self.i0_out.u, self.i0),
-            sp.Eq(self.r_out.u, N * self.r_cell),
-            sp.Eq(self.v_lhv_out.u, N * self.dH0 / (2 * F)),
+            sp.Eq(self.r_out, N * self.r_cell),
+            sp.Eq(self.v_lhv_out, N * self.dH0 / (2 * F)),
         ]

@@ -13,8 +13,12 @@ defines the slip; the tyre force follows from it (Pacejka magic formula,
 pure longitudinal slip, SimDriveline "Tire" defaults B=10, C=1.9, D=1,
 E=0.97), so Omega and Vx are two independent states coupled by a force. The
 slip is regularised at standstill: ``kappa = (re Omega - Vx)/sqrt(Vx^2 + v_eps^2)``
-(SAE driving slip, ``kappa = -k`` of the paper). A rigid wheel plus a body
-mass would be a higher-index DAE, which the core detects and reports.
+(SAE driving slip, ``kappa = -k`` of the paper).
+
+:class:`RigidWheel` is the alternative without slip (``re Omega = Vx``, eq. 7
+with k = 0): the wheel inertia is then tied rigidly to the body mass, a
+higher-index DAE (index 2) that the core reduces to index 1 by dummy
+derivatives (``paper_fchv(tyres="rigid")``).
 
 Two wheels (front and rear tyre of paper Fig. 6), each carrying half the
 static load ``m g cos(beta)/2`` (no load transfer: the surviving Table 2 does
@@ -31,7 +35,8 @@ from ..core import (
     Input,
     Parameter,
     Port,
-    RealSignal,
+    RealInput,
+    RealOutput,
     TFlange,
     Variable,
     der,
@@ -42,14 +47,14 @@ class Wheel(Component):
     """Wheel-tyre assembly with slip (one axle of the paper's Fig. 6).
 
     Connectors: flange (axle torque), body (TFlange to the vehicle body),
-    fz (RealSignal, normal load [N]), brake (RealSignal, friction brake torque
+    fz (RealInput, normal load [N]), brake (RealInput, friction brake torque
     command [N*m] >= 0). States: w [rad/s], e_slip [J], e_brake [J].
     """
 
     flange = Port(Flange, "axle")
     body = Port(TFlange, "contact with the vehicle body")
-    fz = Port(RealSignal, "normal load [N]")
-    brake = Port(RealSignal, "friction brake torque command [N*m]")
+    fz = RealInput("normal load", unit="N")
+    brake = RealInput("friction brake torque command", unit="N*m")
 
     Iw = Parameter(0.5, "kg*m^2", "wheel-tyre assembly inertia (paper Table 2)",
                    bounds=(0.01, 100.0))
@@ -83,9 +88,9 @@ class Wheel(Component):
             sp.Eq(self.w, self.flange.w),
             sp.Eq(self.v, self.body.v),
             sp.Eq(self.slip, (self.re * self.w - self.v) / sp.sqrt(self.v**2 + self.v_eps**2)),
-            sp.Eq(self.fx, self.fz.u * self.D * sp.sin(self.C * sp.atan(
+            sp.Eq(self.fx, self.fz * self.D * sp.sin(self.C * sp.atan(
                 bk - self.E * (bk - sp.atan(bk))))),
-            sp.Eq(self.tau_brake, self.brake.u * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.tau_brake, self.brake * sp.tanh(self.w / self.w_brake)),
             sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
             sp.Eq(self.body.f, -self.fx),
             sp.Eq(der(self.e_slip), self.fx * (self.re * self.w - self.v)),
@@ -98,15 +103,15 @@ class Wheel(Component):
 class VehicleBody(Component):
     """Longitudinal vehicle dynamics, two-axle car (paper eqs. 4-5, Table 2).
 
-    Connectors: body (TFlange, sum of the tyre forces), speed_out (RealSignal,
-    m/s), fz_out (RealSignal, normal load per wheel [N]). Input: grade (rise
+    Connectors: body (TFlange, sum of the tyre forces), speed_out (RealOutput:
+    the state v [m/s]), fz_out (RealOutput, normal load per wheel [N]). Input: grade (rise
     over run, from the drive cycle). States: v [m/s], distance [m], e_aero,
     e_roll, e_grade [J].
     """
 
     body = Port(TFlange, "tyre contact forces")
-    speed_out = Port(RealSignal, "vehicle speed [m/s]")
-    fz_out = Port(RealSignal, "normal load per wheel [N]")
+    speed_out = RealOutput("vehicle speed", of="v")
+    fz_out = RealOutput("normal load per wheel", unit="N")
     grade = Input(unit="1", description="road grade (rise over run)", role="grade")
 
     mass = Parameter(700.0, "kg", "vehicle mass (paper Table 2; range: a quadricycle to a "
@@ -150,6 +155,53 @@ class VehicleBody(Component):
             sp.Eq(der(self.e_aero), self.f_aero * v),
             sp.Eq(der(self.e_roll), self.f_roll * v),
             sp.Eq(der(self.e_grade), self.f_grade * v),
-            sp.Eq(self.speed_out.u, v),
-            sp.Eq(self.fz_out.u, m * self.g * sp.cos(self.beta) / self.n_wheels),
+            sp.Eq(self.fz_out, m * self.g * sp.cos(self.beta) / self.n_wheels),
+        ]
+
+
+class RigidWheel(Component):
+    """One axle's wheels rolling without slip (paper eq. 7 with k = 0).
+
+    ``re Omega = Vx`` ties the wheel to the body (higher index: the core's
+    index reduction handles it). ``Iw`` is the axle's inertia: two of the
+    paper's four equally sized wheels, each 0.5 kg*m^2 (Table 2). The same
+    connectors as :class:`Wheel` (``fz`` is accepted and unused: without slip
+    the tyre force does not depend on the load). States: e_brake [J];
+    ``e_slip`` is identically 0 (kept so that both tyre models declare the same
+    energy terms).
+    """
+
+    flange = Port(Flange, "axle")
+    body = Port(TFlange, "contact with the vehicle body")
+    fz = RealInput("normal load (unused without slip)", unit="N")
+    brake = RealInput("friction brake torque command", unit="N*m")
+
+    Iw = Parameter(1.0, "kg*m^2", "inertia of the axle's two wheel-tyre assemblies "
+                   "(paper Table 2: 0.5 each)", bounds=(0.01, 100.0))
+    re = Parameter(0.3, "m", "effective rolling radius (paper Table 2)", bounds=(0.1, 1.5))
+    w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
+                        bounds=(1e-3, 100.0))
+
+    w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
+    v = Variable(0.0, "m/s", "vehicle speed at the hub")
+    fx = Variable(0.0, "N", "tyre longitudinal force on the body")
+    tau_brake = Variable(0.0, "N*m", "friction brake torque applied")
+    p_brake = Variable(0.0, "W", "friction braking power", role="p_friction_brake",
+                       combine="sum")
+    ke = Variable(0.0, "J", "rotational kinetic energy Iw w^2/2", energy="stored")
+    e_slip = Variable(0.0, "J", "tyre slip loss energy (0: no slip)", energy="loss")
+    e_brake = Variable(0.0, "J", "friction brake energy", energy="loss")
+
+    def equations(self):
+        return [
+            sp.Eq(self.w, self.flange.w),
+            sp.Eq(self.v, self.body.v),
+            sp.Eq(self.re * self.w, self.v),
+            sp.Eq(self.tau_brake, self.brake * sp.tanh(self.w / self.w_brake)),
+            sp.Eq(self.Iw * der(self.w), self.flange.tau - self.re * self.fx - self.tau_brake),
+            sp.Eq(self.body.f, -self.fx),
+            sp.Eq(self.e_slip, 0),
+            sp.Eq(self.p_brake, self.tau_brake * self.w),
+            sp.Eq(der(self.e_brake), self.p_brake),
+            sp.Eq(self.ke, self.Iw * self.w ** 2 / 2),
         ]

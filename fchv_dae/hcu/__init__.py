@@ -4,8 +4,8 @@ strategy as an :class:`~fchv_dae.hcu.interface.EnergyController` subclass with a
 is one new file here.
 
 >>> import fchv_dae.hcu as hcu
->>> sorted(hcu.names())[:2]
-['ecms', 'hcu']
+>>> sorted(hcu.names())
+['ecms', 'fc_alone', 'hcu']
 """
 
 import importlib

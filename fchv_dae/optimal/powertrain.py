@@ -96,17 +96,17 @@ class QuasiStaticFCHV:
         self.body = _find(vehicle, VehicleBody)
         v = self.values
         sc = solve_component
-        self._body = sc(self.body, v, ["v", "der(v)", "grade"], ["body.f", "fz_out.u"])
-        self._tyre = [sc(w, v, ["slip", "fz.u"], ["fx"]) for w in self.wheels]
+        self._body = sc(self.body, v, ["v", "der(v)", "grade"], ["body.f", "fz_out"])
+        self._tyre = [sc(w, v, ["slip", "fz"], ["fx"]) for w in self.wheels]
         self._omega = [sc(w, v, ["slip", "v"], ["w"]) for w in self.wheels]
         self._wheel_tau = [sc(w, v, ["der(w)", "fx", "tau_brake"], ["flange.tau"])
                            for w in self.wheels]
         self._slip_loss = [sc(w, v, ["fx", "w", "v"], ["der(e_slip)"]) for w in self.wheels]
         self._diff = sc(self.diff, v, ["flange_1.w", "flange_2.w", "flange_1.tau",
                                        "flange_2.tau"], ["flange_c.w", "flange_c.tau"])
-        self._gear = sc(self.gear, v, ["speed.u", "flange_b.w", "flange_b.tau"],
+        self._gear = sc(self.gear, v, ["speed", "flange_b.w", "flange_b.tau"],
                         ["ratio", "flange_a.w", "flange_a.tau"])
-        self._motor = sc(self.motor, v, ["w", "tau", "enable.u"], ["t_max", "p_elec"])
+        self._motor = sc(self.motor, v, ["w", "tau", "enable"], ["t_max", "p_elec"])
         self._fc_conv = sc(self.fc_conv, v, ["p_low"], ["p_high"])
         self._batt_conv = sc(self.batt_conv, v, ["p_high"], ["p_low"])
         self._stack = sc(self.stack, v, ["i"], ["p_elec", "der(h2_mass)"], steady=("v_act",))
@@ -225,7 +225,7 @@ class QuasiStaticFCHV:
         wheels' axles), ``p_slip`` [W] (tyre slip loss).
         """
         force = self._body["body.f"](v, a, grade)
-        fz = self._body["fz_out.u"](v, a, grade)
+        fz = self._body["fz_out"](v, a, grade)
         n_w = len(self.wheels)
         w_wh, tau_wh, p_slip = [], [], 0.0
         for j in range(n_w):

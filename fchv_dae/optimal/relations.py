@@ -24,7 +24,7 @@ How the equations become functions:
 >>> import fchv_dae as fd
 >>> veh = fd.vehicles.paper_fchv()
 >>> vals = {r["path"]: r["default"] for r in veh.parameter_table()}
->>> f = solve_component(veh.motor, vals, ["w", "tau", "enable.u"], ["p_mech", "p_loss", "p_elec"])
+>>> f = solve_component(veh.motor, vals, ["w", "tau", "enable"], ["p_mech", "p_loss", "p_elec"])
 >>> round(float(f["p_elec"](100.0, 50.0, 1.0)), 3)
 5705.015
 """
@@ -97,7 +97,7 @@ def solve_component(comp, values: dict, known: list[str], unknown: list[str],
         The symbolic solution keeps the parameters as symbols and is cached on
         the component, so other values cost no new solve.
     known, unknown : list of str
-        Local names (``"i"``, ``"der(it)"``, ``"fz.u"``).
+        Local names (``"i"``, ``"der(it)"``, ``"fz"``).
     steady : tuple of str
         States whose derivative is zero in the quasi-static model.
     branch : dict, optional

@@ -47,8 +47,8 @@ def test_n_algebraics_counts_every_algebraic_unknown(ece):
     assert 0 < ds.attrs["n_solver_algebraics"] < ds.attrs["n_algebraics"]
 
 
-@pytest.mark.parametrize("name, unit", [("body.speed_out.u", "m/s"), ("hcu.speed.u", "m/s"),
-                                        ("motor.p_elec_out.u", "W"), ("motor.w_out.u", "rad/s"),
+@pytest.mark.parametrize("name, unit", [("hcu.p_batt_dis.u", "W"), ("hcu.speed.u", "m/s"),
+                                        ("hcu.p_motor.u", "W"), ("hcu.w_motor.u", "rad/s"),
                                         ("hcu.tau_ref_out.u", "N*m"), ("hcu.soc.u", "1")])
 def test_signal_aliases_carry_the_physical_unit(ece, name, unit):
     assert ece[1][name].attrs["units"] == unit
