@@ -160,26 +160,11 @@ class CompiledModel:
                  "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
-        self.integrator = ca.integrator("dae", "idas", dae, 0.0, 1.0, iopts)
-        # IDACalcIC can fail its line search on an already consistent point; the
-        # initial values handed to IDAS are always consistent (Newton solve after
-        # each event, IDAS's own end values otherwise), so a second integrator that
-        # skips IDACalcIC is the fallback.
         self._dae, self._iopts = dae, iopts
-        self._integrator_noic = None
-        self._grid_integrators: dict[int, ca.Function] = {}
-        self._grid_guards: dict[int, ca.Function] = {}
         # consistent initialisation: solve alg(z; x, ...) = 0
         par = ca.vertcat(x, p, d, u, du, t)
-        if nz:
-            g = ca.Function("g", [zz, par], [F])
-            self._init_newton = ca.rootfinder("init", "newton", g,
-                                              {"abstol": 1e-10, "max_iter": 100,
-                                               "error_on_fail": True})
-            self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
-                                              {"abstol": 1e-10, "max_iter": 500,
-                                               "error_on_fail": True, "strategy": "linesearch",
-                                               "disable_internal_warnings": True})
+        self._g_fun = ca.Function("g", [zz, par], [F]) if nz else None
+        self._make_solvers()
         # guards, conditions, actions
         ev = fs.events
         self.event_names = [e.name for e in ev]
@@ -235,6 +220,38 @@ class CompiledModel:
         self.start_fun = ca.Function("start", [p], [ca.vertcat(
             *[tr(fs.start[n]) for n in self.x_names])])
         self.guess = np.array([fs.guess.get(n, 0.0) for n in self.z_names])
+
+    def _make_solvers(self) -> None:
+        """The IDAS integrator and the Newton solvers (CasADi plugins: rebuilt, not
+        stored, by the disk cache; KINSOL cannot be deserialised)."""
+        self.integrator = ca.integrator("dae", "idas", self._dae, 0.0, 1.0, self._iopts)
+        # IDACalcIC can fail its line search on an already consistent point; the
+        # initial values handed to IDAS are always consistent (Newton solve after
+        # each event, IDAS's own end values otherwise), so a second integrator that
+        # skips IDACalcIC is the fallback.
+        self._integrator_noic = None
+        self._grid_integrators: dict[int, ca.Function] = {}
+        self._grid_guards: dict[int, ca.Function] = {}
+        g = self._g_fun
+        if g is not None:
+            self._init_newton = ca.rootfinder("init", "newton", g,
+                                              {"abstol": 1e-10, "max_iter": 100,
+                                               "error_on_fail": True})
+            self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
+                                              {"abstol": 1e-10, "max_iter": 500,
+                                               "error_on_fail": True, "strategy": "linesearch",
+                                               "disable_internal_warnings": True})
+
+    _PLUGINS = ("integrator", "_integrator_noic", "_grid_integrators", "_grid_guards",
+                "_init_newton", "_init_kinsol")
+
+    def __getstate__(self) -> dict:
+        # pickled inside casadi.global_pickle_context() (the DAE is SX): see model_cache
+        return {k: v for k, v in self.__dict__.items() if k not in self._PLUGINS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._make_solvers()
 
     # ------------------------------------------------------------------
     def parameter_values(self, params: dict | None, check_bounds: bool = True) -> dict:
@@ -735,7 +752,8 @@ def _slope_changes(tt, yy, rtol=1e-9):
 
 
 def compile_model(system, options: SolverOptions | None = None) -> CompiledModel:
-    """Flatten (if needed) and compile a model.
+    """Flatten (if needed) and compile a model, or load it from the disk cache
+    (:mod:`fchv_dae.core.model_cache`) when the same model was compiled before.
 
     >>> from fchv_dae.core import System, compile_model
     >>> from fchv_dae.components.electrical import ConstantVoltage, Resistor, Capacitor, Ground
@@ -747,10 +765,19 @@ def compile_model(system, options: SolverOptions | None = None) -> CompiledModel
     >>> m.x_names
     ['c.v']
     """
+    from . import model_cache
     from .flatten import flatten
 
+    options = options or SolverOptions()
+    key = model_cache.model_key(system, options)
+    model = model_cache.load(key) if key else None
+    if model is not None:
+        return model
     flat = system if isinstance(system, FlatSystem) else flatten(system)
-    return CompiledModel(flat, options)
+    model = CompiledModel(flat, options)
+    if key:
+        model_cache.store(key, model)
+    return model
 
 
 def cached_model(system, options: SolverOptions | None = None) -> CompiledModel:

@@ -1,0 +1,140 @@
+"""Disk cache of compiled models: a new process skips flattening and compilation.
+
+Building the paper vehicle's solver takes ~1 s in every new process (sympy's
+simplification while the components' equations are built and flattened, ~75 %;
+causalisation and the CasADi functions, the rest), which every study worker
+paid again. :func:`compile_model` looks here first.
+
+Key: a SHA-256 over everything the compiled model is a function of, computed
+without flattening (which is the cost to save):
+
+* the pickled component tree (instance values, tables, bindings, connections,
+  names; the compiled-model cache held on a system left out);
+* the source of every module defining a class in the tree (and its bases) and of
+  the whole fchv_dae package (equations, flattening, causalisation, backend);
+* the solver options and the versions of Python, sympy, CasADi and numpy.
+
+A model whose tree cannot be pickled is simply not cached. Entries are pickles
+(CasADi functions serialised with ``casadi.global_pickle_context``, the IDAS
+and Newton plugins rebuilt on load) written atomically; an entry that cannot be
+read is ignored and rewritten. The folder is ``$FCHV_DAE_CACHE`` if set (``off``
+or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
+(``~/.cache/fchv_dae``). Delete the folder to clear it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import pickle
+import sys
+from pathlib import Path
+
+import casadi as ca
+
+#: Bumped when the layout of a cache entry changes.
+FORMAT = 1
+
+_PACKAGE = Path(__file__).resolve().parents[1]
+_package_digest: str | None = None
+
+
+def cache_dir() -> Path | None:
+    """The cache folder, or None when the cache is disabled."""
+    env = os.environ.get("FCHV_DAE_CACHE")
+    if env is not None:
+        return None if env.strip() in ("", "off", "0") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "fchv_dae"
+
+
+def _package_sources() -> str:
+    global _package_digest
+    if _package_digest is None:
+        h = hashlib.sha256()
+        for f in sorted(_PACKAGE.rglob("*.py")):
+            h.update(str(f.relative_to(_PACKAGE)).encode())
+            h.update(f.read_bytes())
+        _package_digest = h.hexdigest()
+    return _package_digest
+
+
+class _TreePickler(pickle.Pickler):
+    """Pickles a component tree, leaving out compiled models cached on it."""
+
+    def persistent_id(self, obj):
+        from .casadi_backend import CompiledModel
+
+        if isinstance(obj, CompiledModel):
+            return "compiled-model"
+        return None
+
+
+def model_key(system, options) -> str | None:
+    """The cache key of ``system`` (a component tree or a FlatSystem) compiled with
+    ``options``, or None when it cannot be computed (unpicklable tree)."""
+    buf = io.BytesIO()
+    state = getattr(system, "__dict__", {})
+    try:
+        saved = state.pop("_compiled_models", None)
+        try:
+            _TreePickler(buf, protocol=4).dump(system)
+        finally:
+            if saved is not None:
+                state["_compiled_models"] = saved
+    except Exception:  # noqa: BLE001 - not picklable: not cacheable
+        return None
+    import numpy
+    import sympy
+
+    h = hashlib.sha256()
+    for part in (f"format {FORMAT}", sys.version, sympy.__version__, ca.__version__,
+                 numpy.__version__, options.to_json(), _package_sources()):
+        h.update(part.encode())
+        h.update(b"\0")
+    files = set()
+    for comp in getattr(system, "walk", lambda: [system])():
+        for cls in type(comp).__mro__:
+            f = getattr(sys.modules.get(cls.__module__), "__file__", None)
+            if f:
+                files.add(f)
+    for f in sorted(files):
+        h.update(f.encode())
+        h.update(Path(f).read_bytes())
+    h.update(buf.getvalue())
+    return h.hexdigest()
+
+
+def load(key: str):
+    """The compiled model stored under ``key``, or None."""
+    folder = cache_dir()
+    if folder is None:
+        return None
+    path = folder / f"{key}.pkl"
+    try:
+        data = path.read_bytes()
+        with ca.global_unpickle_context():
+            model = pickle.loads(data)
+    except Exception:  # noqa: BLE001 - missing, partial or stale entry: compile again
+        return None
+    from .casadi_backend import CompiledModel
+
+    return model if isinstance(model, CompiledModel) else None
+
+
+def store(key: str, model) -> None:
+    """Store ``model`` under ``key`` (atomically; silently skipped when the folder
+    cannot be written or the model cannot be pickled)."""
+    folder = cache_dir()
+    if folder is None:
+        return
+    from ..files import atomic_write
+
+    try:
+        with ca.global_pickle_context():
+            data = pickle.dumps(model, protocol=4)
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write(folder / f"{key}.pkl", lambda tmp: Path(tmp).write_bytes(data))
+    except Exception:  # noqa: BLE001 - a cache is an optimisation, never an error
+        return

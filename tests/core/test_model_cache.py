@@ -1,0 +1,73 @@
+"""The disk cache of compiled models (fchv_dae.core.model_cache)."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from fchv_dae.core import SolverOptions, compile_model, model_cache
+
+from .conftest import hysteresis_circuit, rc_circuit
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    return tmp_path
+
+
+def _no_flatten(monkeypatch):
+    def fail(system):
+        raise AssertionError("flatten() called: the model was not loaded from the cache")
+
+    monkeypatch.setattr(importlib.import_module("fchv_dae.core.flatten"), "flatten", fail)
+
+
+def test_second_compile_loads_and_gives_identical_results(cache, monkeypatch):
+    t = np.linspace(0, 1, 101)
+    ref = compile_model(hysteresis_circuit()).simulate(t)
+    assert len(list(cache.glob("*.pkl"))) == 1
+    _no_flatten(monkeypatch)
+    m = compile_model(hysteresis_circuit())  # a new, equal system
+    ds = m.simulate(t)
+    # the same compiled functions: the same numbers to the last bit, events included
+    np.testing.assert_array_equal(ds["c.v"].values, ref["c.v"].values)
+    np.testing.assert_array_equal(ds["event_time"].values, ref["event_time"].values)
+    assert ds.attrs["n_events"] == ref.attrs["n_events"] > 0
+
+
+def test_other_values_or_options_miss(cache, monkeypatch):
+    compile_model(rc_circuit(R=100.0))
+    compile_model(rc_circuit(R=200.0))  # another parameter value: another model
+    compile_model(rc_circuit(R=100.0), SolverOptions(reltol=1e-8))
+    assert len(list(cache.glob("*.pkl"))) == 3
+    _no_flatten(monkeypatch)
+    m = compile_model(rc_circuit(R=200.0))
+    assert m.flat.parameters["r.R"] == 200.0
+
+
+def test_unreadable_entry_is_rebuilt(cache):
+    compile_model(rc_circuit())
+    (entry,) = cache.glob("*.pkl")
+    entry.write_bytes(b"not a pickle")
+    m = compile_model(rc_circuit())
+    ds = m.simulate(np.linspace(0, 0.5, 11))
+    # RC charging: v = V (1 - exp(-t/RC)), RC = 0.1 s
+    np.testing.assert_allclose(ds["c.v"].values, 10 * (1 - np.exp(-ds.time.values / 0.1)),
+                               atol=1e-6)
+    assert entry.read_bytes() != b"not a pickle"
+
+
+def test_disabled(tmp_path, monkeypatch):
+    monkeypatch.setenv("FCHV_DAE_CACHE", "off")
+    assert model_cache.cache_dir() is None
+    compile_model(rc_circuit())
+    assert not list(tmp_path.iterdir())
+
+
+def test_unpicklable_system_is_not_cached(cache):
+    s = rc_circuit()
+    object.__setattr__(s, "callback", lambda: None)  # a lambda cannot be pickled
+    assert model_cache.model_key(s, SolverOptions()) is None
+    compile_model(s)
+    assert not list(cache.glob("*.pkl"))
