@@ -47,7 +47,9 @@ from .symbols import time as TIME
 class SolverOptions:
     """Numerical settings (all recorded in the results' provenance).
 
-    abstol, reltol : IDAS tolerances. Every segment is a fresh IDAS start (low order,
+    abstol, reltol : IDAS tolerances (a state with a declared ``nominal`` gets the
+        absolute tolerance ``max(abstol, reltol * nominal)``). Every segment is a fresh
+        IDAS start (low order,
         small first step), so the global error grows with the number of segments;
         the default 1e-10 keeps a 500-segment RC transient within 2e-7 V of the exact
         solution (1e-8: 3e-6 V). Algebraic variables are left out of IDAS's error test
@@ -160,6 +162,14 @@ class CompiledModel:
                  "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
+        # per-state absolute tolerances from declared nominal values: reltol*nominal
+        # (never tighter than abstol); the algebraic entries are out of the error
+        # test (suppress_algebraic)
+        self.abstol_states = np.array([max(o.abstol, o.reltol * abs(nom))
+                                       if (nom := fs.info[n].nominal) else o.abstol
+                                       for n in self.x_names])
+        if np.any(self.abstol_states != o.abstol):
+            iopts["abstolv"] = [*map(float, self.abstol_states), *[o.abstol] * nz]
         self._dae, self._iopts = dae, iopts
         # consistent initialisation: solve alg(z; x, ...) = 0
         par = ca.vertcat(x, p, d, u, du, t)

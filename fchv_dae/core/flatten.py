@@ -89,6 +89,7 @@ class VarInfo:
     bounds: tuple = (None, None)
     component: str = ""
     labels: dict = field(default_factory=dict)
+    nominal: float | None = None  # typical magnitude (Variable(nominal=...))
 
 
 @dataclass
@@ -281,7 +282,7 @@ def flatten(system: Component, check: bool = True) -> FlatSystem:
                 if callable(val):  # start value as an expression of the component's symbols
                     val = sp.sympify(val(comp))
                 info[full] = VarInfo(full, "algebraic", d.unit, d.description,
-                                     val, d.bounds, cpath)
+                                     val, d.bounds, cpath, nominal=d.nominal)
                 start_raw[full] = (val, cpath)
         for con in comp.connectors().values():
             connectors[con.path] = con

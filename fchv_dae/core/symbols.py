@@ -15,7 +15,7 @@ written as ordinary sympy expressions::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -77,6 +77,7 @@ class Declaration:
         return type(self)(default, self.unit, self.description, self.bounds, self.name)
 
 
+@dataclass(frozen=True)
 class Variable(Declaration):
     """A continuous unknown of the model.
 
@@ -84,9 +85,20 @@ class Variable(Declaration):
     to be a differential state (it appears inside :func:`der`), otherwise the
     initial guess for the consistent initialisation. It may be a number or the
     name of a parameter of the same component (``Variable("v0", "V")``).
+
+    ``nominal`` (optional, in the variable's unit; Modelica's attribute of that
+    name) is its typical magnitude. A state with one gets the absolute tolerance
+    ``reltol * nominal`` (an error below that fraction of its usual size is
+    negligible) instead of the global ``abstol``, which near zero would ask for
+    accuracy far below what the variable means.
     """
 
+    nominal: float | None = None
+
     kind = "variable"
+
+    def with_default(self, default) -> Variable:
+        return replace(self, default=default)
 
 
 class Parameter(Declaration):

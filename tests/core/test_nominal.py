@@ -1,0 +1,34 @@
+"""Per-state absolute tolerances from declared nominal values (Variable(nominal=...))."""
+
+import numpy as np
+
+from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
+from fchv_dae.core import SolverOptions, System, Variable, compile_model
+
+
+class NominalCapacitor(Capacitor):
+    """A capacitor whose voltage is declared with a typical size of 100 V."""
+
+    v = Variable("v0", "V", "voltage drop p - n", nominal=100.0)
+
+
+def _rc(cap):
+    rc = System("rc", src=ConstantVoltage(V=10.0), r=Resistor(R=100.0), c=cap, gnd=Ground())
+    rc.connect(rc.src.p, rc.r.p)
+    rc.connect(rc.r.n, rc.c.p)
+    rc.connect(rc.c.n, rc.src.n, rc.gnd.p)
+    return rc
+
+
+def test_nominal_sets_the_state_abstol_and_keeps_the_answer():
+    opts = SolverOptions(reltol=1e-8, abstol=1e-12)
+    plain = compile_model(_rc(Capacitor(C=1e-3)), opts)
+    nom = compile_model(_rc(NominalCapacitor(C=1e-3)), opts)
+    assert plain.abstol_states.tolist() == [1e-12]
+    assert "abstolv" not in plain._iopts
+    np.testing.assert_allclose(nom.abstol_states, [1e-8 * 100.0])
+    assert len(nom._iopts["abstolv"]) == len(nom.x_names) + len(nom.z_names)
+    t = np.linspace(0, 0.5, 51)
+    exact = 10 * (1 - np.exp(-t / 0.1))  # RC = 0.1 s
+    # reltol * nominal = 1e-6 V per step: the transient stays within 1e-5 V
+    np.testing.assert_allclose(nom.simulate(t)["c.v"].values, exact, atol=1e-5)
