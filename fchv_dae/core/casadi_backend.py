@@ -48,12 +48,12 @@ class SolverOptions:
     """Numerical settings (all recorded in the results' provenance).
 
     abstol, reltol : IDAS tolerances (a state with a declared ``nominal`` gets the
-        absolute tolerance ``max(abstol, reltol * nominal)``). Every segment is a fresh
-        IDAS start (low order,
-        small first step), so the global error grows with the number of segments;
-        the default 1e-10 keeps a 500-segment RC transient within 2e-7 V of the exact
-        solution (1e-8: 3e-6 V). Algebraic variables are left out of IDAS's error test
-        (``suppress_algebraic``): their initial derivative is unknown at each restart.
+        absolute tolerance ``max(abstol, reltol * nominal)``). Every segment is a
+        fresh IDAS start (low order, small first step), so the global error grows
+        with the number of segments; the default 1e-10 keeps a 500-segment RC
+        transient within 2e-7 V of the exact solution (1e-8: 3e-6 V). Algebraic
+        variables are left out of IDAS's error test (``suppress_algebraic``): their
+        initial derivative is unknown at each restart.
     event_tol : width of the final bracket of an event time [s].
     max_segment : longest step between two guard checks [s] (two crossings of
         one guard closer than this may be missed).

@@ -14,12 +14,15 @@ without flattening (which is the cost to save):
   the whole fchv_dae package (equations, flattening, causalisation, backend);
 * the solver options and the versions of Python, sympy, CasADi and numpy.
 
-A model whose tree cannot be pickled is simply not cached. Entries are pickles
+A model whose tree cannot be pickled is simply not cached. Equations that
+read anything else (globals of another module, files) are not covered by the key:
+set ``FCHV_DAE_CACHE=off`` for such a model. Entries are pickles
 (CasADi functions serialised with ``casadi.global_pickle_context``, the IDAS
 and Newton plugins rebuilt on load) written atomically; an entry that cannot be
 read is ignored and rewritten. The folder is ``$FCHV_DAE_CACHE`` if set (``off``
 or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
-(``~/.cache/fchv_dae``). Delete the folder to clear it.
+(``~/.cache/fchv_dae``); it keeps the :data:`KEEP` most recently written entries
+(~0.7 MB each for the paper vehicle). Delete the folder to clear it.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ import casadi as ca
 
 #: Bumped when the layout of a cache entry changes.
 FORMAT = 1
+#: Entries kept in the folder (older ones are removed when a new one is written).
+KEEP = 32
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 _package_digest: str | None = None
@@ -136,5 +141,8 @@ def store(key: str, model) -> None:
             data = pickle.dumps(model, protocol=4)
         folder.mkdir(parents=True, exist_ok=True)
         atomic_write(folder / f"{key}.pkl", lambda tmp: Path(tmp).write_bytes(data))
+        entries = sorted(folder.glob("*.pkl"), key=lambda f: f.stat().st_mtime)
+        for old in entries[:-KEEP]:
+            old.unlink(missing_ok=True)
     except Exception:  # noqa: BLE001 - a cache is an optimisation, never an error
         return

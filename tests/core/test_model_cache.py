@@ -71,3 +71,12 @@ def test_unpicklable_system_is_not_cached(cache):
     assert model_cache.model_key(s, SolverOptions()) is None
     compile_model(s)
     assert not list(cache.glob("*.pkl"))
+
+
+def test_old_entries_are_pruned(cache, monkeypatch):
+    monkeypatch.setattr(model_cache, "KEEP", 2)
+    for r in (100.0, 200.0, 300.0):
+        compile_model(rc_circuit(R=r))
+    assert len(list(cache.glob("*.pkl"))) == 2
+    _no_flatten(monkeypatch)
+    compile_model(rc_circuit(R=300.0))  # the newest is kept
