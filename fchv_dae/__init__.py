@@ -2,31 +2,70 @@
 
 Components declare sympy equations, are joined acausally and flattened into a
 hybrid DAE that CasADi/IDAS integrates with located mode events.
+
+The submodules and ``simulate``/``inspect`` are imported on first use (PEP 562),
+so that ``import fchv_dae`` (and ``fchv --version``) does not pay for sympy,
+xarray and CasADi (1.3 s of imports).
 """
 
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+
 __version__ = "0.1.0"
-
-try:
-    from . import cycles, errors, vehicles
-    from .inspect import inspect_model as inspect
-    from .optimal import optimal
-    from .plot import plot
-    from .simulation import simulate
-except BaseException as _exc:  # a Ctrl-C while `fchv` starts: one line, no traceback
-    from .cli import startup_interrupted
-
-    if startup_interrupted(_exc):
-        raise SystemExit(130) from None
-    raise
 
 __all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "plot", "simulate",
            "study", "vehicles"]
 
+#: package attributes that are functions of a submodule (imported on first use)
+_FUNCTIONS = {"simulate": ("simulation", "simulate"), "optimal": ("optimal", "optimal"),
+              "plot": ("plot", "plot")}
 
-def __getattr__(name):
-    # ``fchv_dae.study`` on first use: it pulls in dask, scipy and pyDOE3
-    if name == "study":
-        import importlib
 
-        return importlib.import_module(".study", __name__)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+def __getattr__(name: str):
+    try:
+        if name in _FUNCTIONS:
+            mod, attr = _FUNCTIONS[name]
+            return getattr(importlib.import_module(f".{mod}", __name__), attr)
+        try:
+            return importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    except KeyboardInterrupt as exc:  # a Ctrl-C while `fchv` imports: one line
+        from .cli import startup_interrupted
+
+        if startup_interrupted(exc):
+            raise SystemExit(130) from None
+        raise
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+def _function(module: str, attr: str):
+    """A package attribute that is a function of the submodule of the same name.
+
+    The import system binds a submodule on its parent when it is first imported,
+    which would replace the function by the module; the setter ignores that."""
+
+    def get(self):
+        return getattr(importlib.import_module(f".{module}", __name__), attr)
+
+    return property(get, lambda self, value: None)
+
+
+class _Package(types.ModuleType):
+    """``fchv_dae.inspect``, ``.optimal`` and ``.plot`` are functions (of the
+    submodules of the same names: ``from fchv_dae.plot import ...`` still works)."""
+
+    inspect = _function("inspect", "inspect_model")
+    optimal = _function("optimal", "optimal")
+    plot = _function("plot", "plot")
+
+
+sys.modules[__name__].__class__ = _Package

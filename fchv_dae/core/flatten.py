@@ -104,6 +104,7 @@ class VarInfo:
     metric: str = ""
     integer: bool = False
     constant: bool = False
+    nominal: float | None = None  # typical magnitude (Variable(nominal=...))
 
 
 @dataclass
@@ -270,6 +271,7 @@ def _declared_meaning(comps, info: dict[str, VarInfo]) -> None:
             vi.role, vi.combine, vi.energy = d.role, d.combine, d.energy
             vi.metric, vi.integer = d.metric, d.integer
             vi.constant = isinstance(d, Constant)
+            vi.nominal = getattr(d, "nominal", None)
 
 
 

@@ -108,6 +108,7 @@ class Declaration:
         return replace(self, default=default)
 
 
+@dataclass(frozen=True)
 class Variable(Declaration):
     """A continuous unknown of the model.
 
@@ -115,9 +116,20 @@ class Variable(Declaration):
     to be a differential state (it appears inside :func:`der`), otherwise the
     initial guess for the consistent initialisation. It may be a number or the
     name of a parameter of the same component (``Variable("v0", "V")``).
+
+    ``nominal`` (optional, in the variable's unit; Modelica's attribute of that
+    name) is its typical magnitude. A state with one gets the absolute tolerance
+    ``reltol * nominal`` (an error below that fraction of its usual size is
+    negligible) instead of the global ``abstol``, which near zero would ask for
+    accuracy far below what the variable means.
     """
 
+    nominal: float | None = None
+
     kind = "variable"
+
+    def with_default(self, default) -> Variable:
+        return replace(self, default=default)
 
 
 class Parameter(Declaration):
