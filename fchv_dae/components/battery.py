@@ -60,11 +60,12 @@ class Battery(Component):
 
     p = Port(Pin, "positive terminal")
     n = Port(Pin, "negative terminal")
-    soc_out = Port(RealSignal, "state of charge [-]")
-    p_dis_max_out = Port(RealSignal, "discharge power capability at v_min [W]")
-    p_chg_max_out = Port(RealSignal, "charge power capability at v_max [W]")
-    e_out = Port(RealSignal, "no-load voltage E [V] (for model-based controllers)")
-    r_out = Port(RealSignal, "internal resistance R [ohm] (for model-based controllers)")
+    soc_out = Port(RealSignal, "state of charge [-]", unit="1")
+    p_dis_max_out = Port(RealSignal, "discharge power capability at v_min [W]", unit="W")
+    p_chg_max_out = Port(RealSignal, "charge power capability at v_max [W]", unit="W")
+    e_out = Port(RealSignal, "no-load voltage E [V] (for model-based controllers)", unit="V")
+    r_out = Port(RealSignal, "internal resistance R [ohm] (for model-based controllers)",
+                 unit="ohm")
 
     E0 = Parameter(214.023, "V", "battery constant voltage (paper Fig. 4)", bounds=(1.0, 2000.0))
     R = Parameter(0.69076, "ohm", "internal resistance (paper Fig. 4)", bounds=(1e-6, 100.0))

@@ -47,8 +47,8 @@ The last line caps every controller's stack request so that the battery is
 never charged beyond its charge capability, nor at all while ``s_full``
 (SOC above ``soc_high``, hysteresis ``soc_band``) holds: with regeneration cut
 the same way, no strategy can charge the battery above ``soc_high``.
-``|w|`` is ``sqrt(w^2 + 1 rad^2/s^2)`` (no division by zero at standstill; it
-errs on the safe side).
+``|w|`` is ``sqrt(w^2 + w_smooth^2)`` with ``w_smooth`` = 1 rad/s (no division by
+zero at standstill; it errs on the safe side).
 """
 
 from __future__ import annotations
@@ -57,7 +57,16 @@ from typing import ClassVar
 
 import sympy as sp
 
-from ..core import POSITIVE, Component, Discrete, Parameter, Port, RealSignal, Variable
+from ..core import (
+    POSITIVE,
+    Component,
+    Constant,
+    Discrete,
+    Parameter,
+    Port,
+    RealSignal,
+    Variable,
+)
 from ..core.events import hysteresis
 
 #: registered controllers: name -> class
@@ -88,31 +97,31 @@ class EnergyController(Component):
             REGISTRY[cls.controller_name] = cls
 
     # ---------------------------------------------------------------- inputs
-    ap = Port(RealSignal, "pedal AP [-]")
-    speed = Port(RealSignal, "vehicle speed [m/s]")
-    w_motor = Port(RealSignal, "motor speed [rad/s]")
-    t_max = Port(RealSignal, "motor torque envelope at the current speed [N*m]")
-    ratio = Port(RealSignal, "gear ratio [-]")
-    soc = Port(RealSignal, "battery state of charge [-]")
-    p_motor = Port(RealSignal, "motor electrical power [W]")
-    p_fc_nominal = Port(RealSignal, "stack nominal power [W]")
-    p_fc_max = Port(RealSignal, "stack maximum power [W]")
-    p_batt_dis = Port(RealSignal, "battery discharge power capability [W]")
-    p_batt_chg = Port(RealSignal, "battery charge power capability [W]")
-    batt_e = Port(RealSignal, "battery no-load voltage E [V]")
-    batt_r = Port(RealSignal, "battery internal resistance [ohm]")
-    fc_e_oc = Port(RealSignal, "stack open-circuit voltage [V]")
-    fc_tafel = Port(RealSignal, "stack Tafel slope N*A [V]")
-    fc_i0 = Port(RealSignal, "stack exchange current [A]")
-    fc_r = Port(RealSignal, "stack ohmic resistance [ohm]")
-    fc_v_lhv = Port(RealSignal, "hydrogen LHV power per stack ampere N dH0/(2F) [V]")
+    ap = Port(RealSignal, "pedal AP [-]", unit="1")
+    speed = Port(RealSignal, "vehicle speed [m/s]", unit="m/s")
+    w_motor = Port(RealSignal, "motor speed [rad/s]", unit="rad/s")
+    t_max = Port(RealSignal, "motor torque envelope at the current speed [N*m]", unit="N*m")
+    ratio = Port(RealSignal, "gear ratio [-]", unit="1")
+    soc = Port(RealSignal, "battery state of charge [-]", unit="1")
+    p_motor = Port(RealSignal, "motor electrical power [W]", unit="W")
+    p_fc_nominal = Port(RealSignal, "stack nominal power [W]", unit="W")
+    p_fc_max = Port(RealSignal, "stack maximum power [W]", unit="W")
+    p_batt_dis = Port(RealSignal, "battery discharge power capability [W]", unit="W")
+    p_batt_chg = Port(RealSignal, "battery charge power capability [W]", unit="W")
+    batt_e = Port(RealSignal, "battery no-load voltage E [V]", unit="V")
+    batt_r = Port(RealSignal, "battery internal resistance [ohm]", unit="ohm")
+    fc_e_oc = Port(RealSignal, "stack open-circuit voltage [V]", unit="V")
+    fc_tafel = Port(RealSignal, "stack Tafel slope N*A [V]", unit="V")
+    fc_i0 = Port(RealSignal, "stack exchange current [A]", unit="A")
+    fc_r = Port(RealSignal, "stack ohmic resistance [ohm]", unit="ohm")
+    fc_v_lhv = Port(RealSignal, "hydrogen LHV power per stack ampere N dH0/(2F) [V]", unit="V")
     # --------------------------------------------------------------- outputs
-    tau_ref_out = Port(RealSignal, "motor torque reference [N*m]")
-    brake_out = Port(RealSignal, "friction brake torque per wheel [N*m]")
-    p_fc_ref_out = Port(RealSignal, "power asked of the stack [W]")
-    motor_enable_out = Port(RealSignal, "motor enable [0/1]")
-    p_dc_max_out = Port(RealSignal, "DC-link power limit for the motor inverter [W]")
-    f_drive_max_out = Port(RealSignal, "traction force available at the wheels [N]")
+    tau_ref_out = Port(RealSignal, "motor torque reference [N*m]", unit="N*m")
+    brake_out = Port(RealSignal, "friction brake torque per wheel [N*m]", unit="N*m")
+    p_fc_ref_out = Port(RealSignal, "power asked of the stack [W]", unit="W")
+    motor_enable_out = Port(RealSignal, "motor enable (0 or 1)", unit="1")
+    p_dc_max_out = Port(RealSignal, "DC-link power limit for the motor inverter [W]", unit="W")
+    f_drive_max_out = Port(RealSignal, "traction force available at the wheels [N]", unit="N")
 
     # ------------------------------------------------------------ parameters
     soc_high = Parameter(0.8, "1", "SOC_up: no charging above it (paper sec. 3.2: regeneration "
@@ -169,9 +178,12 @@ class EnergyController(Component):
     motor_enable = Variable(0.0, "1", "motor enable")
 
     # ----------------------------------------------------------------- logic
+    w_smooth = Constant(1.0, "rad/s", "speed below which |w| is smoothed (keeps the power "
+                        "limits finite at standstill)")
+
     def w_abs(self):
-        """|w| smoothed at standstill, in rad/s."""
-        return sp.sqrt(self.w_motor.u ** 2 + 1)
+        """|w| smoothed at standstill, in rad/s: sqrt(w^2 + w_smooth^2)."""
+        return sp.sqrt(self.w_motor.u ** 2 + self.w_smooth ** 2)
 
     def p_batt_out_max(self):
         """Battery power the controller may draw: its limit and the capability."""

@@ -128,12 +128,11 @@ def test_paper_vehicle_is_dimensionally_consistent():
         flatten(fd.vehicles.paper_fchv(tyres=tyres))  # check_units=True: no exemption
 
 
-@pytest.mark.xfail(strict=True, reason="hcu/battery units: lead (their signal ports "
-                   "declare no unit, so the check accepts any dimension there)")
-def test_paper_vehicle_declares_every_unit():
+@pytest.mark.parametrize("controller", ["hcu", "ecms", "fc_alone"])
+def test_paper_vehicle_declares_every_unit(controller):
     import fchv_dae as fd
 
-    flat = flatten(fd.vehicles.paper_fchv())
+    flat = flatten(fd.vehicles.paper_fchv(controller=controller))
     unknown = sorted(n for n, v in flat.info.items() if v.unit == "")
     assert not unknown, unknown
 

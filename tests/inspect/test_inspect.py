@@ -20,12 +20,10 @@ from ..components.test_equations import bench  # battery + 1.3 A load + ground
 # The paper vehicle as assembled in fchv_dae.vehicles.paper_fchv(). These are a
 # regression reference: a change of the model that alters them must update them
 # on purpose (and the CHANGELOG).
-# Merged with h/lang: aliases 107 (main at 798ddff) - 11 copy equations of signal
-# outputs (RealOutput on the variable itself); parameters 106 + the stack's constants
-# e0, t0, ds, p_atm, s_i0 (units check). Main itself flattens to 80 algebraics and
-# 102 equations (this test said 79 and 101 there: it failed on main too).
+# Parameters include the constants (Faraday's, the stack's Nernst constants, the
+# controller's w_smooth, ...): 112 declared values.
 PAPER_COUNTS = {"states": 22, "algebraics": 80, "aliases": 96, "equations": 102,
-                "parameters": 111, "derived": 7, "discretes": 9, "inputs": 2, "guards": 19}
+                "parameters": 112, "derived": 7, "discretes": 9, "inputs": 2, "guards": 19}
 
 
 @pytest.fixture(scope="module")
