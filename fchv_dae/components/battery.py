@@ -2,7 +2,7 @@
 
 Simulink generic battery model, 2007 form (Tremblay, Dessaint & Dekkiche,
 IEEE VPPC 2007), one equation for charge and discharge, constant internal
-resistance (the paper's assumptions). Spec: ``shared/spec/MODEL.md`` sec. 3.
+resistance (the paper's assumptions).
 
 Equations::
 

@@ -1,6 +1,6 @@
 """Average-value DC/DC converters on the DC bus (paper Table 1, sec. 2.6).
 
-Spec ``shared/spec/MODEL.md`` section 4: the FC converter is a one-way,
+The FC converter is a one-way,
 power-controlled boost that delivers the commanded power to the bus; the
 battery converter is two-way and regulates the bus voltage (500 V). Each has
 an efficiency (0.95, choice) whose loss is an output and an integrated energy.
@@ -30,7 +30,8 @@ class _TwoSided(Component):
     ln = Port(Pin, "low side -")
     hp = Port(Pin, "high side +")
     hn = Port(Pin, "high side -")
-    eta = Parameter(0.95, "1", "conversion efficiency (spec sec. 4 choice)", bounds=(0.01, 1.0))
+    eta = Parameter(0.95, "1", "conversion efficiency (choice: the paper gives none)",
+                    bounds=(0.01, 1.0))
 
     v_low = Variable(200.0, "V", "low-side voltage")
     i_low = Variable(0.0, "A", "low-side current (into the converter)")

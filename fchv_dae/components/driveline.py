@@ -1,6 +1,6 @@
 """Transmission: variable-ratio gear and differential (paper 2.4, Fig. 6-7).
 
-Spec ``shared/spec/MODEL.md`` section 6. Both are ideal (lossless, massless):
+Both are ideal (lossless, massless):
 they relate speeds and torques algebraically, so they add no state and cannot
 create a higher-index constraint.
 """

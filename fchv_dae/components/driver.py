@@ -1,5 +1,5 @@
 """Driver model: tracks the drive schedule and produces the pedal signal AP
-(paper 2.5, eq. 8, Fig. 7-8; spec ``shared/spec/MODEL.md`` section 7).
+(paper 2.5, eq. 8, Fig. 7-8).
 
 A PI speed controller on a force demand with road-load feed-forward,
 saturation and back-calculation anti-windup::

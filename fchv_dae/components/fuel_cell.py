@@ -2,7 +2,6 @@
 
 Simulink "Fuel Cell Stack" generic model (Njoya Motapon, Tremblay & Dessaint,
 IEEE VPPC 2009), detailed form, with the cell number N as a parameter.
-Spec: ``shared/spec/MODEL.md`` section 2.
 
 Equations (per stack of N cells)::
 
@@ -45,7 +44,7 @@ import sympy as sp
 
 from ..core import Component, Constant, Parameter, Pin, Port, RealOutput, Variable, der
 
-F_FARADAY = 96485.0  # C/mol (spec section 2)
+F_FARADAY = 96485.0  # C/mol (the Simulink model's value; CODATA 96485.33)
 R_GAS = 8.3145  # J/(mol K)
 K_BOLTZMANN = 1.38e-23  # J/K
 H_PLANCK = 6.626e-34  # J s
@@ -75,7 +74,8 @@ def _nernst(T, p_h2, p_o2, p_h2o, z, F, R, e0=E0_CELL, t0=T0_CELL, ds=DS_REACTIO
 
 
 def datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max):
-    """Stack-level N*A [V], R_ohm [ohm], i0 [A] from datasheet points (spec sec. 2).
+    """Stack-level N*A [V], R_ohm [ohm], i0 [A] from datasheet points (the
+    extraction of Njoya Motapon, Tremblay & Dessaint 2009).
 
     >>> na, r, i0 = datasheet_extraction(65, 63, 133.3, 45, 225, 37)
     >>> round(na, 4), round(r, 5), round(i0, 5)
@@ -201,7 +201,7 @@ class FuelCellStack(Component):
 
     @classmethod
     def reference_6kw(cls, **kw):
-        """The 65-cell "PEMFC 6 kW 45 Vdc" preset (spec section 2)."""
+        """The 65-cell "PEMFC 6 kW 45 Vdc" preset of the Simulink block."""
         return cls.from_datasheet(65, 65.0, 63.0, 133.3, 45.0, 225.0, 37.0, **kw)
 
     @classmethod

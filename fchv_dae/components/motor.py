@@ -1,6 +1,6 @@
 """PMSM with inverter and vector control, average-value (paper 2.3, Fig. 5, Fig. 12).
 
-Spec ``shared/spec/MODEL.md`` section 5. The torque follows the reference
+The torque follows the reference
 instantly (the vector-control current loop is far faster than the vehicle),
 limited by the envelope ``T_max(w) = min(T_peak, P_max/|w|)`` in both motor
 (tau > 0) and generator (tau < 0) mode. Losses (choice, documented)::

@@ -1,6 +1,6 @@
 """Wheels and longitudinal vehicle dynamics (paper 2.4, eqs. 4-7, Table 2).
 
-Spec ``shared/spec/MODEL.md`` section 6::
+Equations (rolling resistance is our addition, see ``crr``)::
 
     m dVx/dt     = Fx_f + Fx_r + Fd - m g sin(beta) - F_rr          (eq. 4 + rolling)
     Fd           = -1/2 Cd rho A Vx |Vx|                              (eq. 5)
