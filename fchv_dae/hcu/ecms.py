@@ -43,18 +43,16 @@ charge-sustaining by its SOC feedback; the SOC it aims at is lowered by
 ``k_ke v^2``, room for the kinetic energy regenerative braking will return (a
 vehicle at 120 km/h brings back about 3 % of this battery's charge), so a cycle
 that ends with a long stop does not end over-charged. ``s0`` is near the inverse
-of the stack's marginal efficiency at light load (choice, tuned for charge
-sustenance on NEDC, UDDS, HWFET and WLTC3b; see the README's gap table).
+of the marginal efficiency of the FC path, here the DP optimum's marginal value of
+charge (choice; see the README's gap table).
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Assign, Discrete, Parameter, Variable, hysteresis
-from .interface import EnergyController
-
-MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+from ..core import Discrete, Parameter, Variable, hysteresis
+from .interface import PEDAL_MODES, EnergyController
 
 
 class ECMS(EnergyController):
@@ -63,9 +61,10 @@ class ECMS(EnergyController):
     controller_name = "ecms"
     summary = "adaptive equivalent consumption minimisation (Paganelli 2002; Onori 2016)"
 
-    s0 = Parameter(1.45, "1", "equivalence factor at the SOC target (choice: ~1/(marginal "
-                   "FC-path efficiency at light load), tuned so |delta SOC| <= 0.003 on NEDC, "
-                   "UDDS, HWFET and WLTC3b)", bounds=(0.1, 20.0))
+    s0 = Parameter(1.6, "1", "equivalence factor at the SOC target (choice: the DP optimum's "
+                   "nearly constant marginal value of charge, 69-74 g H2 per unit SOC on NEDC "
+                   "and WLTC3b, is s = 1.6-1.7; |delta SOC| <= 0.003 on NEDC, UDDS, HWFET, "
+                   "WLTC3b)", bounds=(0.1, 20.0))
     k_p = Parameter(40.0, "1", "equivalence factor change per unit SOC deviation (choice: "
                     "+0.4 at 1 % below target)", bounds=(0.0, 1e4))
     soc_target = Parameter(0.7, "1", "SOC the strategy sustains (choice: the initial 70 %)",
@@ -89,10 +88,10 @@ class ECMS(EnergyController):
                          "needs a few hundred W; the switch also keeps IDAS away from the "
                          "stack's zero-current corner)", bounds=(1.0, 1e4))
 
-    mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
+    mode = Discrete(3, "1", "ECMS operating mode", labels=PEDAL_MODES, role="mode")
     s_fc = Discrete(0, "1", "stack on (the optimum is above p_fc_min)")
 
-    s_eq = Variable(1.45, "1", "equivalence factor s")
+    s_eq = Variable(1.6, "1", "equivalence factor s")
     i_dis = Variable(60.0, "A", "stack current of the discharging-branch optimum")
     i_chg = Variable(40.0, "A", "stack current of the charging-branch optimum")
     p_dis = Variable(5000.0, "W", "discharging-branch optimum stack power")
@@ -138,9 +137,7 @@ class ECMS(EnergyController):
             sp.Eq(self.p_chg, self._stack_power(self.i_chg)),
             sp.Eq(self.p_opt, sp.Min(self.p_dis, sp.Max(self.p_chg, kink))),
             sp.Eq(self.p_fc_want, sp.Max(self.stack_floor(), self.s_fc * self.p_opt)),
-            sp.Eq(self.tau_ref, sp.Piecewise((0, stop), (-self.regen_torque(), brake),
-                                             (self.ap.u * self.t_avail, True))),
-            sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), brake), (0, True))),
+            *self.drive_and_brake(brake, stop),
             sp.Eq(self.p_dc_max, eta_b * self.p_batt_out_max() + eta_f * self.p_fc_max.u),
             sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
         ]
@@ -149,12 +146,6 @@ class ECMS(EnergyController):
         return (self.soc_target - self.soc_tolerance, self.soc_high)
 
     def events(self):
-        one = sp.Integer(1)
-        mode = sp.Piecewise(
-            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
-            (2, sp.Eq(self.s_brake, one)),
-            (1, True),
-        )
         return super().events() + hysteresis("P_opt>P_fc_min", self.s_fc, self.p_opt,
                                              self.p_fc_min, 2 * self.p_fc_min) + [
-            Assign(self.mode, mode, "ECMS mode (pedal and speed)")]
+            self.pedal_mode()]

@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..core import Assign, Discrete
-from .interface import EnergyController
-
-MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+from ..core import Discrete
+from .interface import PEDAL_MODES, EnergyController
 
 
 class FuelCellAlone(EnergyController):
@@ -24,24 +22,16 @@ class FuelCellAlone(EnergyController):
     controller_name = "fc_alone"
     summary = "no hybridisation: the stack follows the load, no regeneration (reference)"
 
-    mode = Discrete(3, "1", "operating mode", labels=MODES, role="mode")
+    mode = Discrete(3, "1", "operating mode", labels=PEDAL_MODES, role="mode")
 
     def equations(self):
         brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
         return super().equations() + [
-            sp.Eq(self.tau_ref, sp.Piecewise((0, stop), (0, brake),
-                                             (self.ap.u * self.t_avail, True))),
-            sp.Eq(self.brake_torque, sp.Piecewise((self.brake_demand, brake), (0, True))),
+            *self.drive_and_brake(brake, stop, regen=False),
             sp.Eq(self.p_fc_want, self.follow_load()),
             sp.Eq(self.p_dc_max, self.eta_fc_path * self.p_fc_max.u),
             sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
         ]
 
     def events(self):
-        one = sp.Integer(1)
-        mode = sp.Piecewise(
-            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
-            (2, sp.Eq(self.s_brake, one)),
-            (1, True),
-        )
-        return super().events() + [Assign(self.mode, mode, "mode (pedal and speed)")]
+        return super().events() + [self.pedal_mode()]

@@ -140,7 +140,6 @@ class HybridControlUnit(EnergyController):
         return (self.soc_low, self.soc_high)
 
     def equations(self):
-        ap = self.ap.u
         pb = self.eta_batt_path * self.p_batt_out_max()
         rc = sp.Max(0, sp.Min(self.p_recharge_max,
                               self.k_recharge * (self.soc_target - self.soc.u)))
@@ -148,11 +147,7 @@ class HybridControlUnit(EnergyController):
         accel_max = self.p_fc_nominal.u + self.accel_boost * (self.p_fc_max.u
                                                               - self.p_fc_nominal.u)
         return super().equations() + [
-            sp.Eq(self.tau_ref, sp.Piecewise((0, self._is("Pause")),
-                                             (-self.regen_torque(), self._is("RE_Brake")),
-                                             (ap * self.t_avail, True))),
-            sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(),
-                                                   self._is("RE_Brake")), (0, True))),
+            *self.drive_and_brake(self._is("RE_Brake"), self._is("Pause")),
             sp.Eq(self.p_recharge, sp.Piecewise((self.cruise_recharge * rc, self._is("Cruise")),
                                                 (0, True))),
             sp.Eq(self.p_fc_want, sp.Piecewise(

@@ -59,6 +59,7 @@ import sympy as sp
 
 from ..core import (
     POSITIVE,
+    Assign,
     Component,
     Constant,
     Discrete,
@@ -71,6 +72,10 @@ from ..core.events import hysteresis
 
 #: registered controllers: name -> class
 REGISTRY: dict[str, type] = {}
+
+#: the three pedal modes of :meth:`EnergyController.pedal_mode` (for strategies
+#: whose power split needs no modes of its own)
+PEDAL_MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
 
 INPUTS = ("ap", "speed", "w_motor", "t_max", "ratio", "soc", "p_motor", "p_fc_nominal",
           "p_fc_max", "p_batt_dis", "p_batt_chg", "batt_e", "batt_r", "fc_e_oc", "fc_tafel",
@@ -205,6 +210,27 @@ class EnergyController(Component):
     def friction_torque(self):
         """Friction braking torque for the rest of the braking demand."""
         return sp.Max(self.brake_demand - sp.Abs(self.tau_ref) * self.ratio.u, 0)
+
+    def drive_and_brake(self, braking, stopped, regen=True) -> list:
+        """Equations of ``tau_ref`` and ``brake_torque``: no torque at standstill,
+        regeneration (``regen``) up to ``t_regen`` with the rest to the friction
+        brakes while ``braking``, else the pedal times ``t_avail``."""
+        return [
+            sp.Eq(self.tau_ref, sp.Piecewise(
+                (0, stopped), (-self.regen_torque() if regen else 0, braking),
+                (self.ap.u * self.t_avail, True))),
+            sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), braking),
+                                                  (0, True))),
+        ]
+
+    def pedal_mode(self):
+        """Assign of ``mode`` from the pedal and speed switches (:data:`PEDAL_MODES`):
+        Standstill (v = 0 and AP = 0), Brake (AP < 0), else Drive."""
+        one = sp.Integer(1)
+        return Assign(self.mode, sp.Piecewise(
+            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
+            (2, sp.Eq(self.s_brake, one)),
+            (1, True)), "mode (pedal and speed)")
 
     def equations(self):
         ok = 1 - self.s_full
