@@ -220,7 +220,7 @@ def _results(study: Study, ctx: Context, model, responses, h, confirms) -> None:
         "exponent of each coded variable in each term", co)
     put("objective_coef", ("rounds", "term"), h["obj"], u, "fitted objective surface", co)
     put("constraint_coef", ("rounds", "constraint", "term"),
-        np.array(h["con"]).reshape(len(h["obj"]), len(co["constraint"]), -1), "1",
+        np.array(h["con"]).reshape(len(h["obj"]), len(co["constraint"]), model.n_terms), "1",
         "fitted constraint margins (>= 0 holds), in the units of each expression", co)
     for key, name, long in (("lo", "region_min", "trust region lower end"),
                             ("hi", "region_max", "trust region upper end"),

@@ -49,8 +49,7 @@ class Context:
     """What a kind sees of a running study."""
 
     def __init__(self, study: Study, store: Store, ex: Any, evaluate: Any, timeout: float):
-        self.study, self.store, self.ex, self.fn, self.timeout = study, store, ex, evaluate, \
-            timeout
+        self.study, self.store, self.ex, self.fn, self.timeout = study, store, ex, evaluate, timeout
 
     def _check(self, status: str, msg: str, metrics: dict) -> tuple[str, str]:
         if status != "ok":
@@ -77,8 +76,7 @@ class Context:
             x = {} if p is None else dict(zip(s.variable_names, map(float, p), strict=True))
             for c, key in keys[-1].items():
                 if key not in self.store.records and key not in [t[0][0] for t in tasks]:
-                    tasks.append(((key, c, x), (self.fn, s.params(p), c, s.vehicle,
-                                                s.controller)))
+                    tasks.append(((key, c, x), (self.fn, s.params(p), c, s.vehicle, s.controller)))
 
         def done(task: tuple, result: tuple) -> None:
             key, cycle, x = task

@@ -210,8 +210,7 @@ def _names(model: Any) -> set[str]:
 def _explain(exc: ValidationError, models: list[type[BaseModel]]) -> str:
     names, out = set().union(*map(_names, models)), []
     for e in exc.errors()[:3]:
-        loc = ".".join(f'"{p}"' if isinstance(p, str) and "." in p else str(p)
-                       for p in e["loc"])
+        loc = ".".join(f'"{p}"' if isinstance(p, str) and "." in p else str(p) for p in e["loc"])
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             close = difflib.get_close_matches(str(e["loc"][-1]), sorted(names), n=1)
@@ -339,7 +338,7 @@ class Study:
         """Objective (weight-averaged) and margins ``(n_constraints, n_cycles)``."""
         obj = sum(w * self.objective.evaluate(by_cycle[c]) for c, w in self.weights.items())
         margins = np.array([[m.evaluate(by_cycle[c]) for c in self.cycles]
-                            for _, m in self.constraints]).reshape(len(self.constraints), -1)
+                            for _, m in self.constraints], float).reshape(-1, len(self.cycles))
         return float(obj), margins
 
     def check(self) -> dict[str, dict[str, Any]]:

@@ -194,8 +194,7 @@ class Store:
             self.dirty = True
 
     def dataset(self) -> xr.Dataset:
-        return to_dataset(list(self.records.values()), self.var_attrs, self.results,
-                          self.attrs)
+        return to_dataset(list(self.records.values()), self.var_attrs, self.results, self.attrs)
 
     def consolidate(self) -> None:
         """Merge the finished evaluations into the archive, atomically; drop the parts."""

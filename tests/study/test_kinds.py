@@ -96,3 +96,26 @@ def test_direct_slsqp_reaches_the_bowl_minimum(tmp_path):
     # minimum at P = 6500 W (N = 117 default: + 0.09 g); forward differences: O(step)
     assert float(ds.attrs["optimum"]) == pytest.approx(6500.0, abs=10.0)
     assert ds["confirmed"].values[-1] == pytest.approx(30.09, abs=1e-3)
+
+
+@pytest.mark.parametrize("kind, tables", [
+    ("rsm", "[design]\npoints = 10\nseed = 1\n[optimizer]\nrounds = 1\n"),
+    ("sweep", '[design]\nmethod = "full-factorial"\nlevels = 3\n'),
+    ("direct", "[optimizer]\nmaxiter = 20\n")])
+def test_a_study_without_constraints_runs_shows_and_plots(tmp_path, kind, tables):
+    # [[constraints]] is optional in the schema (a plain map of h2, an ECMS tuning
+    # sweep); its margins array must then have 0 rows, not fail to reshape
+    text = tiny(tmp_path, tables=tables, study_extra=f'kind = "{kind}"').read_text()
+    text = text.split("[[constraints]]")[0] + tables
+    if kind == "direct":
+        text = text.replace('"stack.n_cells" = { min = 80, max = 160, integer = true }', "")
+    (tmp_path / "n.toml").write_text(text)
+    study = Study.from_toml(tmp_path / "n.toml")
+    assert study.constraints == []
+    ds = run_study(study, tmp_path / "n.nc", evaluate=fakes.bowl)
+    assert float(ds.attrs["optimum"].split(",")[0]) == pytest.approx(6500.0, abs=600.0)
+    assert "optimum:" in summary_text(load(tmp_path / "n.nc"))
+    from fchv_dae.study import plot_study
+
+    plot_study(load(tmp_path / "n.nc"), str(tmp_path / "n.png"))
+    assert (tmp_path / "n.png").stat().st_size > 0
