@@ -183,8 +183,12 @@ def cmd_optimal(a):
     from . import vehicles
     from .optimal import optimal, save
 
+    if a.out:  # checked before the DP runs (seconds), not after it
+        from .files import check_output_path
+
+        check_output_path(a.out, "--out")
     veh = vehicles.get(a.vehicle)
-    cyc = _cycle(a.cycle)
+    cyc = _cycle(a.cycle, a.speed_unit)
     bounds = None
     if a.soc_min is not None or a.soc_max is not None:
         if a.soc_min is None or a.soc_max is None:
@@ -193,8 +197,8 @@ def cmd_optimal(a):
     ds = optimal(veh, cyc, params=_parse_set(a.set), soc_final=a.soc_final,
                  soc_step=a.soc_step, p_step=a.p_step, dt=a.dt, soc_bounds=bounds)
     at = ds.attrs
-    print(f"DP optimum, {a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, "
-          f"{at['distance_km']:.3f} km)")
+    say(f"DP optimum, {a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, "
+        f"{at['distance_km']:.3f} km)")
     for key, label, unit, fmt in (
             ("h2_consumed_g", "hydrogen consumed", "g", "{:.3f}"),
             ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.3f}"),
@@ -204,7 +208,7 @@ def cmd_optimal(a):
             ("soc_step", "SOC grid step", "-", "{:.2g}"),
             ("p_step_w", "stack power step", "W", "{:.4g}"),
             ("run_time_s", "run time", "s", "{:.2f}")):
-        print(f"  {label:<24} {fmt.format(at[key]):>12} {unit}")
+        say(f"  {label:<24} {fmt.format(at[key]):>12} {unit}")
     if a.out:
         save(ds, a.out)
         say(f"wrote {a.out}")
@@ -333,6 +337,8 @@ def build_parser():
     o.add_argument("--vehicle", default="paper_fchv")
     o.add_argument("--out", help="netCDF output path")
     o.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
+    o.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],
+                   help="speed unit of a CSV cycle whose header does not state it")
     o.add_argument("--soc-final", type=float, help="lowest final SOC (default: the initial)")
     o.add_argument("--soc-step", type=float, default=5e-4,
                    help="SOC grid step (default 0.0005)")
@@ -381,7 +387,7 @@ def build_parser():
     st.add_argument("--x", help="variable on the contour's x axis (plot; default: the first)")
     st.add_argument("--y", help="variable on the contour's y axis (plot; default: the second)")
     st.set_defaults(func=cmd_study)
-    for sp_ in (s, k, c, q, i, st):
+    for sp_ in (s, k, o, c, q, i, st):
         _verbosity_options(sp_, top=False)
     return p
 

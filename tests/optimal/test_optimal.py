@@ -173,3 +173,24 @@ def test_charge_capability_limits_the_regeneration(monkeypatch, ece_dp):
     assert np.all(-ds["p_batt"].values <= p_chg + 1e-6)
     assert np.any(-ds["p_batt"].values > p_chg - 1.0)  # the limit binds somewhere
     assert ds.attrs["h2_corrected_g"] > ece_dp.attrs["h2_corrected_g"]
+
+
+def test_cli_optimal_checks_out_first_and_takes_the_common_options(tmp_path, capsys,
+                                                                   monkeypatch):
+    # a missing folder is a one-line OutputError before the DP runs, not a
+    # FileNotFoundError traceback after it; -q/-v go after the command as for the others
+    import importlib
+
+    dp_package = importlib.import_module("fchv_dae.optimal")  # fd.optimal is the function
+
+    def no_dp(*a, **k):
+        raise AssertionError("the DP ran before --out was checked")
+
+    monkeypatch.setattr(dp_package, "optimal", no_dp)
+    assert main(["optimal", "--cycle", "ECE15", "--out", str(tmp_path / "no" / "dp.nc")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "OutputError" in err and "does not exist" in err
+    csv = tmp_path / "c.csv"
+    csv.write_text("time,speed\n0,0\n10,5\n20,0\n")
+    with pytest.raises(AssertionError, match="before --out"):  # parsed: reached the DP
+        main(["optimal", "-q", "--cycle", str(csv), "--speed-unit", "km/h"])
