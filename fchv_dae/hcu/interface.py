@@ -240,6 +240,29 @@ class EnergyController(Component):
                          self.soc_high)
         return ev
 
+    #: what a subclass's own equations must determine (the interface's use them)
+    REQUIRED: ClassVar[dict[str, str]] = {
+        "tau_ref": "the motor torque reference", "brake_torque": "the friction brake torque",
+        "p_fc_want": "the stack power it asks for", "p_dc_max": "the DC-link power limit",
+        "motor_enable": "the motor enable (0/1)"}
+
+    def check_contract(self) -> None:
+        """A :class:`~fchv_dae.errors.ModelError` in one line if the subclass's
+        ``equations()`` (beyond the interface's) leave out a variable of
+        :attr:`REQUIRED`, instead of the flattened model's under-determined system
+        naming the motor's copy of it (a variable used but not solved for there is
+        still left to that structural check)."""
+        from ..errors import ModelError
+
+        base = set(EnergyController.equations(self))
+        used = set().union(*(e.free_symbols for e in self.equations() if e not in base))
+        missing = [n for n in self.REQUIRED if getattr(self, n) not in used]
+        if missing:
+            raise ModelError(f"controller {type(self).__name__}: its equations() give no "
+                             "equation for " + ", ".join(f"{n} ({self.REQUIRED[n]})"
+                                                         for n in missing)
+                             + "; return super().equations() plus one equation for each")
+
     def stack_assertions(self, stack) -> list[tuple]:
         """Conditions between this controller's parameters and the stack's (the
         vehicle asks for them; ``[(condition, message)]``)."""
@@ -260,7 +283,7 @@ def get(name: str) -> type:
         import difflib
 
         close = difflib.get_close_matches(key, REGISTRY, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ParameterError(f"unknown controller {name!r}{hint} Known: "
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise ParameterError(f"unknown controller {name!r}; {hint}known: "
                              f"{', '.join(sorted(REGISTRY))} (fchv controllers)")
     return REGISTRY[key]

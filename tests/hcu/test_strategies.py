@@ -153,3 +153,23 @@ def test_unknown_controller_is_a_clear_error():
 
     with pytest.raises(ParameterError, match="did you mean 'ecms'"):
         fd.vehicles.paper_fchv(controller="ecsm")
+
+
+class _NoDCLimit(Thermostat):
+    """The Thermostat without its p_dc_max equation (a forgotten output)."""
+
+    def equations(self):
+        eqs = super().equations()
+        return [e for e in eqs if self.p_dc_max not in e.lhs.free_symbols
+                or e in EnergyController.equations(self)]
+
+
+def test_a_controller_missing_an_output_equation_is_one_line_naming_it():
+    from fchv_dae.errors import ModelError
+
+    with pytest.raises(ModelError) as exc:
+        fd.vehicles.paper_fchv(controller=_NoDCLimit())
+    text = str(exc.value)
+    assert "\n" not in text and "_NoDCLimit" in text and "p_dc_max (the DC-link" in text
+    assert "tau_ref" not in text  # only the missing one is named
+    fd.vehicles.paper_fchv(controller=Thermostat())  # the complete one passes the check
