@@ -315,7 +315,8 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
     lam = float(-(sl[-1] - sl[0]) / (h * (len(sl) - 1))) if np.all(np.isfinite(sl)) else \
         float("nan")
     ds.attrs.update({
-        "h2_corrected_g": ds.attrs["h2_consumed_g"] + lam * (target - ds.attrs["soc_final"]),
+        # to the initial SOC, as the simulator's metric (not to soc_final's target)
+        "h2_corrected_g": ds.attrs["h2_consumed_g"] + lam * (soc0 - ds.attrs["soc_final"]),
         "h2_value_of_soc_g": lam,
         "soc_step": float(h), "n_soc": int(grid.size), "soc_window": width,
         "soc_grid_min": float(grid[0]),

@@ -194,3 +194,14 @@ def test_cli_optimal_checks_out_first_and_takes_the_common_options(tmp_path, cap
     csv.write_text("time,speed\n0,0\n10,5\n20,0\n")
     with pytest.raises(AssertionError, match="before --out"):  # parsed: reached the DP
         main(["optimal", "-q", "--cycle", str(csv), "--speed-unit", "km/h"])
+
+
+def test_corrected_hydrogen_is_to_the_initial_soc_for_any_target(veh):
+    # h2_corrected_g means equal battery energy at start and end (the simulator's
+    # metric, the strategies' comparison); with soc_final = 0.72 the DP charges the
+    # battery 0.02, and its corrected hydrogen must come back near the 0.70 optimum
+    # (within the change of the marginal value over 0.02 SOC), not stay at the raw value
+    base = fd.optimal(veh, "ECE15", **FAST)
+    up = fd.optimal(veh, "ECE15", soc_final=0.72, **FAST)
+    assert up.attrs["h2_consumed_g"] > 1.4 * base.attrs["h2_consumed_g"]
+    assert up.attrs["h2_corrected_g"] == pytest.approx(base.attrs["h2_corrected_g"], rel=0.05)
