@@ -34,12 +34,18 @@ def check_params(model, params: dict | None, system=None
                  ) -> tuple[dict[str, float], dict[str, float]]:
     """Resolve paths and check values; raises ParameterError naming the field.
 
-    Names, numbers and finiteness first, then each parameter's declared bounds and
+    Names (with the vehicle's ``path_hint(path)`` for one it lacks), numbers and
+    finiteness first, then each parameter's declared bounds and
     integrality, then the components' own assertions (``Component.assertions``)
     of ``system``. Returns the user's overrides by model path and the value of
     every parameter.
     """
     out = {resolve_path(k): v for k, v in (params or {}).items()}
+    hint = getattr(system, "path_hint", None)  # the vehicle may explain a path it lacks
+    for k in out:
+        text = hint(k) if hint is not None and k not in model.flat.info else None
+        if text:
+            raise ParameterError(text)
     merged = model.parameter_values(out, check_bounds=False)
     out = {k: merged[k] for k in out}
     model.check_bounds(out)

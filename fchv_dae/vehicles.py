@@ -48,6 +48,19 @@ class FCHV(System):
     def assertions(self):
         return self.energy_controller.stack_assertions(self.stack)
 
+    def path_hint(self, path: str) -> str | None:
+        """Why ``path`` is not a parameter here, when it belongs to another
+        registered controller (``ecms.s0`` on the HCU vehicle); else None."""
+        from .hcu import REGISTRY
+
+        head = path.split(".", 1)[0]
+        if head in self.children or head not in REGISTRY:
+            return None
+        mine = type(self.energy_controller).controller_name or "controller"
+        return (f"unknown parameter {path!r}: {head!r} is another controller, this vehicle "
+                f"runs {mine!r}; select it with --controller {head} "
+                f"(Python: paper_fchv(controller={head!r}))")
+
     def provenance(self) -> dict:
         """Dataset attributes that say what was simulated (the controller)."""
         ctrl = self.energy_controller

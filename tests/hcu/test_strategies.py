@@ -173,3 +173,16 @@ def test_a_controller_missing_an_output_equation_is_one_line_naming_it():
     assert "\n" not in text and "_NoDCLimit" in text and "p_dc_max (the DC-link" in text
     assert "tau_ref" not in text  # only the missing one is named
     fd.vehicles.paper_fchv(controller=Thermostat())  # the complete one passes the check
+
+
+def test_a_parameter_of_another_controller_says_which_to_select(hcu_veh):
+    from fchv_dae.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"'ecms' is another controller, this vehicle "
+                       r"runs 'hcu'; select it with --controller ecms"):
+        fd.simulate(hcu_veh, "ECE15", params={"ecms.s0": 2.0})
+    with pytest.raises(ParameterError, match="runs 'ecms'; select it with --controller hcu"):
+        fd.simulate(fd.vehicles.paper_fchv(controller="ecms"), "ECE15",
+                    params={"hcu.ap_threshold": 0.3})
+    with pytest.raises(ParameterError, match="did you mean hcu.ap_threshold"):  # as before
+        fd.simulate(hcu_veh, "ECE15", params={"hcu.ap_treshold": 0.3})
