@@ -11,7 +11,11 @@ without flattening (which is the cost to save):
 * the pickled component tree (instance values, tables, bindings, connections,
   names; the compiled-model cache held on a system left out);
 * the source of every module defining a class in the tree (and its bases) and of
-  the whole fchv_dae package (equations, flattening, causalisation, backend);
+  the whole fchv_dae package (equations, flattening, causalisation, backend); for a
+  class defined where there is no module file (a notebook cell, ``python -c``,
+  ``exec``) its own source where :func:`inspect.getsource` finds it (Python >=
+  3.13 for notebook cells), else the model is not cached: an edited class is
+  never served its old model;
 * the solver options and the versions of Python, sympy, CasADi and numpy.
 
 A model whose tree cannot be pickled is simply not cached. Equations that
@@ -28,6 +32,7 @@ or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
 from __future__ import annotations
 
 import hashlib
+import inspect
 import io
 import os
 import pickle
@@ -98,15 +103,24 @@ def model_key(system, options) -> str | None:
                  numpy.__version__, options.to_json(), _package_sources()):
         h.update(part.encode())
         h.update(b"\0")
-    files = set()
+    files, sources = set(), set()
     for comp in getattr(system, "walk", lambda: [system])():
         for cls in type(comp).__mro__:
+            if cls.__module__ == "builtins":
+                continue
             f = getattr(sys.modules.get(cls.__module__), "__file__", None)
             if f:
                 files.add(f)
+                continue
+            try:  # no file (a notebook cell, ``python -c``, exec): the class's own source
+                sources.add(inspect.getsource(cls))
+            except (OSError, TypeError):
+                return None  # nothing to tell an edited class from the old one: not cached
     for f in sorted(files):
         h.update(f.encode())
         h.update(Path(f).read_bytes())
+    for text in sorted(sources):
+        h.update(text.encode())
     h.update(buf.getvalue())
     return h.hexdigest()
 

@@ -80,3 +80,54 @@ def test_old_entries_are_pruned(cache, monkeypatch):
     assert len(list(cache.glob("*.pkl"))) == 2
     _no_flatten(monkeypatch)
     compile_model(rc_circuit(R=300.0))  # the newest is kept
+
+
+def _cell_module(name, code, filename=None):
+    """A module as a notebook cell or ``python -c`` makes it: no ``__file__``; with
+    ``filename`` its source is in linecache (what IPython does for cells)."""
+    import linecache
+    import sys
+    import types
+
+    mod = types.ModuleType(name)
+    if filename:
+        linecache.cache[filename] = (len(code), None, code.splitlines(True), filename)
+    exec(compile(code, filename or "<string>", "exec"), mod.__dict__)
+    sys.modules[name] = mod
+    return mod
+
+
+CELL = """
+import sympy as sp
+from fchv_dae.components.electrical import OnePort
+from fchv_dae.core import Parameter
+
+class MyResistor(OnePort):
+    R = Parameter(100.0, "ohm", "resistance")
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.v, {k} * self.R * self.i)]
+"""
+
+
+def test_a_class_without_a_module_file_is_keyed_by_its_source_or_not_cached(monkeypatch):
+    from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground
+    from fchv_dae.core import System
+
+    def circuit(mod):
+        s = System("rc", src=ConstantVoltage(V=10.0), r=mod.MyResistor(),
+                   c=Capacitor(C=1e-3), gnd=Ground())
+        s.connect(s.src.p, s.r.p)
+        s.connect(s.r.n, s.c.p)
+        s.connect(s.c.n, s.src.n, s.gnd.p)
+        return s
+
+    monkeypatch.delitem(__import__("sys").modules, "fchv_cell", raising=False)
+    keys = [model_cache.model_key(circuit(_cell_module("fchv_cell", CELL.format(k=k),
+                                                       f"<cell-{k}>")), SolverOptions())
+            for k in (1, 2)]
+    # an edited cell is another model, or (Python < 3.13: inspect finds no class
+    # source without a module file) not cached at all; never the old model
+    assert keys[0] is None or keys[0] != keys[1]
+    bare = _cell_module("fchv_cell", CELL.format(k=1))  # python -c: no source to key on
+    assert model_cache.model_key(circuit(bare), SolverOptions()) is None
