@@ -164,16 +164,21 @@ def plot(data, labels=None, path=None, title: str | None = None, dpi: int = 100)
                             zorder=3, label="schedule" if len(cycles_seen) == 1 else None)
             handles = None
         elif vars_[0][0] == "mode":
-            names: dict[int, str] = {}
+            # one row per mode name: runs of different controllers (HCU and ECMS both
+            # number their modes from 1) each drawn on their own names' rows
+            rows: list[str] = []
             for r, ds in enumerate(runs):
                 if "mode" in ds:
-                    names.update(mode_names(ds["mode"]))
-                    ax.step(ds.time, ds["mode"], where="post", lw=width(r, 1.1),
+                    own = mode_names(ds["mode"])
+                    rows += [own[v] for v in sorted(own) if own[v] not in rows]
+                    code = np.rint(ds["mode"].values).astype(int)
+                    y = ([rows.index(own[v]) + 1 if v in own else np.nan for v in code]
+                         if own else code)
+                    ax.step(ds.time, y, where="post", lw=width(r, 1.1),
                             color=f"C{r}" if overlay else "C2")
-            if names:
-                keys = sorted(names)
-                ax.set_yticks(keys, [names[k] for k in keys], fontsize=8)
-                ax.set_ylim(min(keys) - 0.5, max(keys) + 0.5)
+            if rows:
+                ax.set_yticks(range(1, len(rows) + 1), rows, fontsize=8)
+                ax.set_ylim(0.5, len(rows) + 0.5)
             handles = False
         else:
             for j, (var, label, scale) in enumerate(vars_):

@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 import fchv_dae as fd
 from fchv_dae.errors import ParameterError
+from fchv_dae.plot import mode_names
 
 
 @pytest.fixture(scope="module")
@@ -103,3 +104,16 @@ def test_plot_after_a_netcdf_round_trip(runs, tmp_path):
 def test_plot_rejects_what_is_not_a_result():
     with pytest.raises(ParameterError, match="not a simulation result"):
         fd.plot([{"speed": 1}])
+
+
+def test_overlay_of_two_controllers_draws_each_on_its_own_mode_names(runs):
+    # the HCU and ECMS both number their modes from 1 (1 = Start / Drive): each run
+    # must be drawn at the rows of its own names, not at the other controller's
+    ecms = fd.simulate(fd.vehicles.paper_fchv(controller="ecms"), "ECE15")
+    ax = _axis(fd.plot([runs[0], ecms], labels=["hcu", "ecms"]), "mode")
+    ticks = {t.get_text(): t.get_position()[1] for t in ax.get_yticklabels()}
+    assert {"Start", "Cruise", "Pause", "Drive", "Brake", "Standstill"} <= set(ticks)
+    for line, ds in zip(ax.get_lines(), (runs[0], ecms), strict=True):
+        names = mode_names(ds["mode"])
+        want = [ticks[names[int(v)].replace("_", " ")] for v in ds["mode"].values]
+        np.testing.assert_array_equal(line.get_ydata(), want)
