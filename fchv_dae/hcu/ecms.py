@@ -64,8 +64,9 @@ class ECMS(EnergyController):
     summary = "adaptive equivalent consumption minimisation (Paganelli 2002; Onori 2016)"
 
     s0 = Parameter(1.45, "1", "equivalence factor at the SOC target (choice: ~1/(marginal "
-                   "FC-path efficiency at light load), tuned so |delta SOC| <= 0.003 on NEDC, "
-                   "UDDS, HWFET and WLTC3b)", bounds=(0.1, 20.0))
+                   "FC-path efficiency at light load), tuned so |delta SOC| <= 0.007 on NEDC, "
+                   "UDDS, HWFET and WLTC3b from 0.7: -0.004, -0.001, -0.004, -0.007)",
+                   bounds=(0.1, 20.0))
     k_p = Parameter(40.0, "1", "equivalence factor change per unit SOC deviation (choice: "
                     "+0.4 at 1 % below target)", bounds=(0.0, 1e4))
     soc_target = Parameter(0.7, "1", "SOC the strategy sustains (choice: the initial 70 %)",

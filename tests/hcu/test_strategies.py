@@ -144,6 +144,12 @@ def test_thresholds_move_the_mode_times(hcu_veh):
 def test_ecms_is_charge_sustaining(cycle):
     ds = _quiet_sim(fd.vehicles.paper_fchv(controller="ecms"), cycle)
     assert abs(ds.attrs["delta_soc"]) <= 0.01
+    # and within what the s0 parameter's description (fchv params) promises
+    import re
+
+    from fchv_dae.hcu.ecms import ECMS
+    promised = float(re.search(r"\|delta SOC\| <= ([0-9.]+)", ECMS.s0.description).group(1))
+    assert abs(ds.attrs["delta_soc"]) <= promised
     assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
     assert ds.attrs["trace_rmse_kmh"] < 0.05
 
