@@ -52,9 +52,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core import Assign, Discrete, Parameter, Variable, hysteresis
-from .interface import EnergyController
-
-MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+from .interface import PEDAL_MODES, EnergyController
 
 
 class ECMS(EnergyController):
@@ -90,7 +88,7 @@ class ECMS(EnergyController):
                          "needs a few hundred W; the switch also keeps IDAS away from the "
                          "stack's zero-current corner)", bounds=(1.0, 1e4))
 
-    mode = Discrete(3, "1", "ECMS operating mode", labels=MODES, role="mode")
+    mode = Discrete(3, "1", "ECMS operating mode", labels=PEDAL_MODES, role="mode")
     s_fc = Discrete(0, "1", "stack on (the optimum is above p_fc_min)")
 
     s_eq = Variable(1.45, "1", "equivalence factor s")
@@ -150,12 +148,6 @@ class ECMS(EnergyController):
         return (self.soc_target - self.soc_tolerance, self.soc_high)
 
     def events(self):
-        one = sp.Integer(1)
-        mode = sp.Piecewise(
-            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
-            (2, sp.Eq(self.s_brake, one)),
-            (1, True),
-        )
         return super().events() + hysteresis("P_opt>P_fc_min", self.s_fc, self.p_opt,
                                              self.p_fc_min, 2 * self.p_fc_min) + [
-            Assign(self.mode, mode, "ECMS mode (pedal and speed)")]
+            Assign(self.mode, self.pedal_mode(), "ECMS mode (pedal and speed)")]

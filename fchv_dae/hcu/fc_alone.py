@@ -13,9 +13,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core import Assign, Discrete
-from .interface import EnergyController
-
-MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+from .interface import PEDAL_MODES, EnergyController
 
 
 class FuelCellAlone(EnergyController):
@@ -24,7 +22,7 @@ class FuelCellAlone(EnergyController):
     controller_name = "fc_alone"
     summary = "no hybridisation: the stack follows the load, no regeneration (reference)"
 
-    mode = Discrete(3, "1", "operating mode", labels=MODES, role="mode")
+    mode = Discrete(3, "1", "operating mode", labels=PEDAL_MODES, role="mode")
 
     def equations(self):
         brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
@@ -38,10 +36,4 @@ class FuelCellAlone(EnergyController):
         ]
 
     def events(self):
-        one = sp.Integer(1)
-        mode = sp.Piecewise(
-            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
-            (2, sp.Eq(self.s_brake, one)),
-            (1, True),
-        )
-        return super().events() + [Assign(self.mode, mode, "mode (pedal and speed)")]
+        return super().events() + [Assign(self.mode, self.pedal_mode(), "mode (pedal and speed)")]

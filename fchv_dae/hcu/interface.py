@@ -69,6 +69,9 @@ from ..core import (
 )
 from ..core.events import hysteresis
 
+#: labels of :meth:`EnergyController.pedal_mode` (ECMS, fuel cell alone)
+PEDAL_MODES = {1: "Drive", 2: "Brake", 3: "Standstill"}
+
 #: registered controllers: name -> class
 REGISTRY: dict[str, type] = {}
 
@@ -262,6 +265,17 @@ class EnergyController(Component):
                              "equation for " + ", ".join(f"{n} ({self.REQUIRED[n]})"
                                                          for n in missing)
                              + "; return super().equations() plus one equation for each")
+
+    def pedal_mode(self):
+        """Mode of a strategy that switches on the pedal and standstill only
+        (:data:`PEDAL_MODES`): 3 Standstill (v = 0, no pedal), 2 Brake (AP < 0), else 1
+        Drive; for an :class:`~fchv_dae.core.Assign` in ``events()``."""
+        one = sp.Integer(1)
+        return sp.Piecewise(
+            (3, sp.And(sp.Eq(self.s_stop, one), sp.Eq(self.s_drive, 0), sp.Eq(self.s_brake, 0))),
+            (2, sp.Eq(self.s_brake, one)),
+            (1, True),
+        )
 
     def stack_assertions(self, stack) -> list[tuple]:
         """Conditions between this controller's parameters and the stack's (the

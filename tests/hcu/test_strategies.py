@@ -192,3 +192,18 @@ def test_a_parameter_of_another_controller_says_which_to_select(hcu_veh):
                     params={"hcu.ap_threshold": 0.3})
     with pytest.raises(ParameterError, match="did you mean hcu.ap_threshold"):  # as before
         fd.simulate(hcu_veh, "ECE15", params={"hcu.ap_treshold": 0.3})
+
+
+@pytest.mark.parametrize("name", ["ecms", "fc_alone"])
+def test_pedal_modes_follow_the_pedal_and_standstill(name):
+    # EnergyController.pedal_mode (shared by ECMS and fuel cell alone): Standstill at
+    # rest with no pedal, Brake with the decelerator, Drive otherwise; samples 1 s away
+    # from the switching instants, beyond the pedal dead band ap_eps = 0.01
+    ds = _quiet_sim(fd.vehicles.paper_fchv(controller=name), "ECE15")
+    assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
+    ap, v = ds["ap"].values, ds["speed"].values
+    for mode in ("Drive", "Brake", "Standstill"):
+        assert _in_mode(ds, mode).any()
+    assert np.all(ap[_in_mode(ds, "Brake")] < 0)
+    assert np.all(v[_in_mode(ds, "Standstill")] < 0.2)
+    assert np.all(ap[_in_mode(ds, "Drive")] > -0.01)
