@@ -63,8 +63,8 @@ class ECMS(EnergyController):
 
     s0 = Parameter(1.6, "1", "equivalence factor at the SOC target (choice: the DP optimum's "
                    "nearly constant marginal value of charge, 69-74 g H2 per unit SOC on NEDC "
-                   "and WLTC3b, is s = 1.6-1.7; |delta SOC| <= 0.003 on NEDC, UDDS, HWFET, "
-                   "WLTC3b)", bounds=(0.1, 20.0))
+                   "and WLTC3b, is s = 1.6-1.7; |delta SOC| <= 0.004 on NEDC, UDDS, HWFET and "
+                   "WLTC3b from 0.7: -0.0004, +0.0028, -0.0004, -0.0031)", bounds=(0.1, 20.0))
     k_p = Parameter(40.0, "1", "equivalence factor change per unit SOC deviation (choice: "
                     "+0.4 at 1 % below target)", bounds=(0.0, 1e4))
     soc_target = Parameter(0.7, "1", "SOC the strategy sustains (choice: the initial 70 %)",

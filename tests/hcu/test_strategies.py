@@ -144,6 +144,12 @@ def test_thresholds_move_the_mode_times(hcu_veh):
 def test_ecms_is_charge_sustaining(cycle):
     ds = _quiet_sim(fd.vehicles.paper_fchv(controller="ecms"), cycle)
     assert abs(ds.attrs["delta_soc"]) <= 0.01
+    # and within what the s0 parameter's description (fchv params) promises
+    import re
+
+    from fchv_dae.hcu.ecms import ECMS
+    promised = float(re.search(r"\|delta SOC\| <= ([0-9.]+)", ECMS.s0.description).group(1))
+    assert abs(ds.attrs["delta_soc"]) <= promised
     assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
     assert ds.attrs["trace_rmse_kmh"] < 0.05
 
@@ -153,3 +159,51 @@ def test_unknown_controller_is_a_clear_error():
 
     with pytest.raises(ParameterError, match="did you mean 'ecms'"):
         fd.vehicles.paper_fchv(controller="ecsm")
+
+
+class _NoDCLimit(Thermostat):
+    """The Thermostat without its p_dc_max equation (a forgotten output)."""
+
+    def equations(self):
+        eqs = super().equations()
+        return [e for e in eqs if self.p_dc_max not in e.lhs.free_symbols
+                or e in EnergyController.equations(self)]
+
+
+def test_a_controller_missing_an_output_equation_is_one_line_naming_it():
+    from fchv_dae.errors import ModelError
+
+    with pytest.raises(ModelError) as exc:
+        fd.vehicles.paper_fchv(controller=_NoDCLimit())
+    text = str(exc.value)
+    assert "\n" not in text and "_NoDCLimit" in text and "p_dc_max (the DC-link" in text
+    assert "tau_ref" not in text  # only the missing one is named
+    fd.vehicles.paper_fchv(controller=Thermostat())  # the complete one passes the check
+
+
+def test_a_parameter_of_another_controller_says_which_to_select(hcu_veh):
+    from fchv_dae.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"'ecms' is another controller, this vehicle "
+                       r"runs 'hcu'; select it with --controller ecms"):
+        fd.simulate(hcu_veh, "ECE15", params={"ecms.s0": 2.0})
+    with pytest.raises(ParameterError, match="runs 'ecms'; select it with --controller hcu"):
+        fd.simulate(fd.vehicles.paper_fchv(controller="ecms"), "ECE15",
+                    params={"hcu.ap_threshold": 0.3})
+    with pytest.raises(ParameterError, match="did you mean hcu.ap_threshold"):  # as before
+        fd.simulate(hcu_veh, "ECE15", params={"hcu.ap_treshold": 0.3})
+
+
+@pytest.mark.parametrize("name", ["ecms", "fc_alone"])
+def test_pedal_modes_follow_the_pedal_and_standstill(name):
+    # EnergyController.pedal_mode (shared by ECMS and fuel cell alone): Standstill at
+    # rest with no pedal, Brake with the decelerator, Drive otherwise; samples 1 s away
+    # from the switching instants, beyond the pedal dead band ap_eps = 0.01
+    ds = _quiet_sim(fd.vehicles.paper_fchv(controller=name), "ECE15")
+    assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
+    ap, v = ds["ap"].values, ds["speed"].values
+    for mode in ("Drive", "Brake", "Standstill"):
+        assert _in_mode(ds, mode).any()
+    assert np.all(ap[_in_mode(ds, "Brake")] < 0)
+    assert np.all(v[_in_mode(ds, "Standstill")] < 0.2)
+    assert np.all(ap[_in_mode(ds, "Drive")] > -0.01)
