@@ -205,3 +205,24 @@ def test_corrected_hydrogen_is_to_the_initial_soc_for_any_target(veh):
     up = fd.optimal(veh, "ECE15", soc_final=0.72, **FAST)
     assert up.attrs["h2_consumed_g"] > 1.4 * base.attrs["h2_consumed_g"]
     assert up.attrs["h2_corrected_g"] == pytest.approx(base.attrs["h2_corrected_g"], rel=0.05)
+
+
+def test_the_optimum_holds_in_the_full_simulator():
+    # the DP's optimal stack power, replayed as a table in the forward-facing DAE
+    # (PrescribedPower): the simulator's hydrogen at the DP's final SOC (valued with
+    # the DP's own marginal value of charge) within 0.5 % of the DP's, the same
+    # tolerance as the reverse replay; measured ECE15 +0.13 %, NEDC +0.07 %
+    import warnings
+
+    from fchv_dae.optimal import simulate_optimum
+
+    dp = fd.optimal(fd.vehicles.paper_fchv(), "ECE15")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = simulate_optimum(dp)
+    a, d = ds.attrs, dp.attrs
+    at_dp_soc = a["h2_consumed_g"] + d["h2_value_of_soc_g"] * (d["soc_final"] - a["soc_final"])
+    assert at_dp_soc == pytest.approx(d["h2_consumed_g"], rel=5e-3)
+    assert abs(a["soc_final"] - d["soc_final"]) < 2e-3
+    assert a["trace_max_error_kmh"] < 0.5
+    assert ds["mode"].attrs["flag_meanings"] == "Drive Brake Standstill"
