@@ -9,8 +9,8 @@ through the same model; :mod:`.dp` is the generic solver.
 """
 
 from .dp import DPResult, dynamic_programming, reachable, rollout
-from .powertrain import QuasiStaticFCHV
 from .in_simulator import simulate_optimum
+from .powertrain import QuasiStaticFCHV
 from .problem import Problem, optimal, replay, save
 
 __all__ = ["DPResult", "Problem", "QuasiStaticFCHV", "dynamic_programming", "optimal",
