@@ -39,6 +39,25 @@ HEADLINE = [
     ("n_events", "events", "", "{:d}"),
 ]
 
+#: the summary of ``fchv optimal``, in the form of :data:`HEADLINE`
+OPTIMAL_HEADLINE = [
+    ("h2_consumed_g", "hydrogen consumed", "g", "{:.3f}"),
+    ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.3f}"),
+    ("h2_g_per_100km", "hydrogen per 100 km", "g/100km", "{:.1f}"),
+    ("soc_initial", "SOC initial", "-", "{:.4f}"),
+    ("soc_final", "SOC final", "-", "{:.4f}"),
+    ("soc_step", "SOC grid step", "-", "{:.2g}"),
+    ("p_step_w", "stack power step", "W", "{:.4g}"),
+    ("run_time_s", "run time", "s", "{:.2f}"),
+]
+
+
+def _say_rows(attrs, rows) -> None:
+    """One aligned line per (attribute, label, unit, format) of ``rows``."""
+    for key, label, unit, fmt in rows:
+        v = attrs[key]
+        say(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
+
 
 def _parse_set(items):
     out = {}
@@ -155,9 +174,7 @@ def cmd_simulate(a):
                         f"t = {exc.time:.6g} s, what was computed up to there is in "
                         f"{keep}", *exc.args[1:])
         raise
-    for key, label, unit, fmt in HEADLINE:
-        v = ds.attrs[key]
-        say(f"  {label:<24} {fmt.format(int(v) if fmt == '{:d}' else v):>12} {unit}")
+    _say_rows(ds.attrs, HEADLINE)
     say("  time per mode [s]:      " + ", ".join(
         f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
     written = []
@@ -199,16 +216,7 @@ def cmd_optimal(a):
     at = ds.attrs
     say(f"DP optimum, {a.vehicle} on {cyc.name} ({cyc.duration:.0f} s, "
         f"{at['distance_km']:.3f} km)")
-    for key, label, unit, fmt in (
-            ("h2_consumed_g", "hydrogen consumed", "g", "{:.3f}"),
-            ("h2_corrected_g", "hydrogen, SOC-corrected", "g", "{:.3f}"),
-            ("h2_g_per_100km", "hydrogen per 100 km", "g/100km", "{:.1f}"),
-            ("soc_initial", "SOC initial", "-", "{:.4f}"),
-            ("soc_final", "SOC final", "-", "{:.4f}"),
-            ("soc_step", "SOC grid step", "-", "{:.2g}"),
-            ("p_step_w", "stack power step", "W", "{:.4g}"),
-            ("run_time_s", "run time", "s", "{:.2f}")):
-        say(f"  {label:<24} {fmt.format(at[key]):>12} {unit}")
+    _say_rows(at, OPTIMAL_HEADLINE)
     if a.out:
         save(ds, a.out)
         say(f"wrote {a.out}")

@@ -108,7 +108,7 @@ def mode_durations(ds: xr.Dataset) -> dict[str, float]:
     return out
 
 
-def _source_losses(ds, terms) -> float:
+def _source_losses(terms) -> float:
     """Losses declared by the components that hold a supply variable (the stack)."""
     owners = {k.split(":", 1)[1].rsplit(".", 1)[0] for k in terms if k.startswith("supply:")}
     return sum(v for k, v in terms.items()
@@ -174,9 +174,8 @@ def compute_metrics(ds: xr.Dataset, params: dict, system=None) -> dict[str, floa
     out.update(energy_balance(terms))
     for k, v in terms.items():
         out[f"energy_{k.split(':', 1)[1]}_J"] = v
-    supply = sum(v for k, v in terms.items() if k.startswith("supply:"))
-    released = sum(v for k, v in terms.items() if k.startswith("released:"))
-    elec = supply - _source_losses(ds, terms)
+    supply, released = out["energy_supply_J"], out["energy_released_J"]
+    elec = supply - _source_losses(terms)
     kk = h2_kg / elec if h2_kg > 0 and elec > 1e-3 * max(supply, 1.0) else \
         1.0 / (FALLBACK_SOURCE_EFFICIENCY * LHV_H2)
     out["h2_value_of_battery_energy_g_per_MJ"] = kk * 1e9

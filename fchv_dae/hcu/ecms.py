@@ -101,11 +101,14 @@ class ECMS(EnergyController):
     def assertions(self):
         return [(self.s_min < self.s_max, "s_min (ecms.s_min) must be below s_max")]
 
+    def _i_eff(self, i):
+        """Smooth max(i, i0) of width ``i_smooth``."""
+        i0 = self.fc_i0.u
+        return (i + i0 + sp.sqrt((i - i0) ** 2 + self.i_smooth ** 2)) / 2
+
     def _stack_power(self, i):
-        i0, eps = self.fc_i0.u, self.i_smooth
-        ie = (i + i0 + sp.sqrt((i - i0) ** 2 + eps ** 2)) / 2
-        return sp.Max(0, i * (self.fc_e_oc.u - self.fc_tafel.u * sp.log(ie / i0)
-                             - self.fc_r.u * i))
+        return sp.Max(0, i * (self.fc_e_oc.u - self.fc_tafel.u
+                              * sp.log(self._i_eff(i) / self.fc_i0.u) - self.fc_r.u * i))
 
     def _battery_root(self, p_stack, discharging):
         """sqrt(E^2 - 4 R P_t) for the battery terminal power P_t left by p_stack."""
@@ -116,18 +119,16 @@ class ECMS(EnergyController):
         return sp.sqrt(sp.Max(e ** 2 - 4 * r * p_t, e ** 2 / 400))
 
     def _stationarity(self, i, discharging):
-        i0, eps = self.fc_i0.u, self.i_smooth
-        ie = (i + i0 + sp.sqrt((i - i0) ** 2 + eps ** 2)) / 2
         eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
         k = eta_f / eta_b if discharging else eta_f * eta_b
-        slope = self.fc_e_oc.u - self.fc_tafel.u * (1 + sp.log(ie / i0)) - 2 * self.fc_r.u * i
+        slope = (self.fc_e_oc.u - self.fc_tafel.u * (1 + sp.log(self._i_eff(i) / self.fc_i0.u))
+                 - 2 * self.fc_r.u * i)
         root = self._battery_root(self._stack_power(i), discharging)
         return sp.Eq(slope, self.fc_v_lhv.u * root / (self.s_eq * k * self.batt_e.u))
 
     def equations(self):
-        brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
-        eta_f, eta_b = self.eta_fc_path, self.eta_batt_path
-        kink = self.p_motor.u / eta_f
+        brake, stop = self.pedal_conditions()
+        kink = self.p_motor.u / self.eta_fc_path
         soc_gap = self.soc_target - self.k_ke * self.speed.u ** 2 - self.soc.u
         return super().equations() + [
             sp.Eq(self.s_eq, sp.Min(self.s_max, sp.Max(self.s_min, self.s0 + self.k_p * soc_gap))),
@@ -138,8 +139,7 @@ class ECMS(EnergyController):
             sp.Eq(self.p_opt, sp.Min(self.p_dis, sp.Max(self.p_chg, kink))),
             sp.Eq(self.p_fc_want, sp.Max(self.stack_floor(), self.s_fc * self.p_opt)),
             *self.drive_and_brake(brake, stop),
-            sp.Eq(self.p_dc_max, eta_b * self.p_batt_out_max() + eta_f * self.p_fc_max.u),
-            sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
+            sp.Eq(self.p_dc_max, self.sources_dc_limit(self.p_fc_max.u)),
         ]
 
     def soc_window(self):

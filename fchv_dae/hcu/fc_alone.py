@@ -25,12 +25,11 @@ class FuelCellAlone(EnergyController):
     mode = Discrete(3, "1", "operating mode", labels=PEDAL_MODES, role="mode")
 
     def equations(self):
-        brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
+        brake, stop = self.pedal_conditions()
         return super().equations() + [
             *self.drive_and_brake(brake, stop, regen=False),
             sp.Eq(self.p_fc_want, self.follow_load()),
             sp.Eq(self.p_dc_max, self.eta_fc_path * self.p_fc_max.u),
-            sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
         ]
 
     def events(self):

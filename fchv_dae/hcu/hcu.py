@@ -155,13 +155,12 @@ class HybridControlUnit(EnergyController):
                 (self.follow_load() + self.p_recharge, self._is("Cruise", "Power_FC")),
                 (0, True))),
             sp.Eq(self.p_dc_max, sp.Piecewise(
-                (pb + self.eta_fc_path * accel_max, self._is("Accel_FCBat")),
-                (pb + self.eta_fc_path * self.p_fc_max.u, self._is("Cruise")),
+                (self.sources_dc_limit(accel_max), self._is("Accel_FCBat")),
+                (self.sources_dc_limit(self.p_fc_max.u), self._is("Cruise")),
                 (self.eta_fc_path * self.p_fc_max.u, self._is("Power_FC")),
                 (pb, True))),
             sp.Eq(self.fc_enable, sp.Piecewise((1, self._is("Accel_FCBat", "Cruise",
                                                             "Power_FC")), (0, True))),
-            sp.Eq(self.motor_enable, sp.Piecewise((0, self._is("Pause")), (1, True))),
             sp.Eq(self.battery_enable, sp.Piecewise((0, self._is("Power_FC", "Pause")),
                                                     (1, True))),
         ]

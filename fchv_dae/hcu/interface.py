@@ -212,16 +212,27 @@ class EnergyController(Component):
         return sp.Max(self.brake_demand - sp.Abs(self.tau_ref) * self.ratio.u, 0)
 
     def drive_and_brake(self, braking, stopped, regen=True) -> list:
-        """Equations of ``tau_ref`` and ``brake_torque``: no torque at standstill,
-        regeneration (``regen``) up to ``t_regen`` with the rest to the friction
-        brakes while ``braking``, else the pedal times ``t_avail``."""
+        """Equations of ``tau_ref``, ``brake_torque`` and ``motor_enable``: no torque
+        and the motor off at standstill, regeneration (``regen``) up to ``t_regen`` with
+        the rest to the friction brakes while ``braking``, else the pedal times
+        ``t_avail``."""
         return [
             sp.Eq(self.tau_ref, sp.Piecewise(
                 (0, stopped), (-self.regen_torque() if regen else 0, braking),
                 (self.ap.u * self.t_avail, True))),
             sp.Eq(self.brake_torque, sp.Piecewise((self.friction_torque(), braking),
                                                   (0, True))),
+            sp.Eq(self.motor_enable, sp.Piecewise((0, stopped), (1, True))),
         ]
+
+    def pedal_conditions(self):
+        """(braking, stopped): the Brake and Standstill modes of :meth:`pedal_mode`."""
+        return sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
+
+    def sources_dc_limit(self, p_fc_avail):
+        """DC-link limit with the battery (to its limit and capability) and the stack
+        (up to ``p_fc_avail``) both on: what the two converters can put on the bus."""
+        return self.eta_batt_path * self.p_batt_out_max() + self.eta_fc_path * p_fc_avail
 
     def pedal_mode(self):
         """Assign of ``mode`` from the pedal and speed switches (:data:`PEDAL_MODES`):

@@ -37,13 +37,11 @@ class PrescribedPower(EnergyController):
         self.set_table("p_fc_table", t, p)
 
     def equations(self):
-        brake, stop = sp.Eq(self.mode, 2), sp.Eq(self.mode, 3)
+        brake, stop = self.pedal_conditions()
         return super().equations() + [
             *self.drive_and_brake(brake, stop),
             sp.Eq(self.p_fc_want, sp.Max(0, self.p_fc_table)),
-            sp.Eq(self.p_dc_max, self.eta_batt_path * self.p_batt_out_max()
-                  + self.eta_fc_path * self.p_fc_max.u),
-            sp.Eq(self.motor_enable, sp.Piecewise((0, stop), (1, True))),
+            sp.Eq(self.p_dc_max, self.sources_dc_limit(self.p_fc_max.u)),
         ]
 
     def events(self):
