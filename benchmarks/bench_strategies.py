@@ -47,10 +47,9 @@ def study_optimum(path):
     return {v.path: x for v, x in zip(study.variables, values, strict=True)}
 
 
-def rows(cycle, optimum):
+def rows(cycle, optimum, vehicles):
     import fchv_dae as fd
 
-    vehicles = {c: fd.vehicles.paper_fchv(controller=c) for c in ("hcu", "ecms", "fc_alone")}
     runs = [("paper HCU, defaults", "hcu", {}),
             ("paper HCU, study optimum", "hcu", optimum),
             ("ECMS", "ecms", {}),
@@ -98,8 +97,12 @@ def main(argv=None):
     else:
         print(f"{head[0]:<7} {head[1]:<27} {'H2':>7} {'corr.':>7} {'SOC':>6} "
               f"{'@DP SOC':>8} {'gap':>7} {'miss':>6} {'run':>6}")
+    import fchv_dae as fd
+
+    # built (and compiled) once for every cycle
+    vehicles = {c: fd.vehicles.paper_fchv(controller=c) for c in ("hcu", "ecms", "fc_alone")}
     for cycle in a.cycles:
-        for label, h2, corr, soc, fair, gap, miss, dt in rows(cycle, optimum):
+        for label, h2, corr, soc, fair, gap, miss, dt in rows(cycle, optimum, vehicles):
             if a.markdown:
                 print(f"| {cycle} | {label} | {h2:.2f} | {corr:.2f} | {soc:.3f} | {fair:.2f} "
                       f"| {gap:+.1f} % | {miss:.2g} | {dt:.1f} |", flush=True)

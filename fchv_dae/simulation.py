@@ -46,10 +46,8 @@ def check_params(model, params: dict | None, system=None
         text = hint(k) if hint is not None and k not in model.flat.info else None
         if text:
             raise ParameterError(text)
-    merged = model.parameter_values(out, check_bounds=False)
+    merged = model.parameter_values(out)  # names, numbers, bounds (derived ones too)
     out = {k: merged[k] for k in out}
-    model.check_bounds(out)
-    model.check_bounds({k: merged[k] for k in model.derived_names})
     if system is not None:
         check_assertions(system, merged)
     return out, merged
