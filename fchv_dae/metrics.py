@@ -59,14 +59,16 @@ ROLES_READ = ("h2_mass", "distance", "speed", "speed_ref", "soc", "mode")
 
 
 def _delta(ds, name):
-    v = ds[name].values
+    v = ds.variables[name].values
     return float(v[-1] - v[0])
 
 
 def energy_terms(ds: xr.Dataset) -> dict[str, float]:
     """Change [J] of every energy-role variable, keyed ``<role>:<variable>``."""
     out = {}
-    for name, var in ds.data_vars.items():
+    # ds.variables, not ds.data_vars: a DataArray per variable costs a scan of the
+    # ~500 variables for its coordinates (~80 ms per run on the paper vehicle)
+    for name, var in ds.variables.items():
         role = var.attrs.get("energy_role")
         if role in ENERGY_ROLES:
             out[f"{role}:{name}"] = _delta(ds, name)

@@ -28,7 +28,7 @@ from .vehicles import resolve_path
 #: to ~2e-7 on NEDC (the core's default 1e-10 is for analytic test circuits);
 #: event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
-VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6)
+VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6, jit=True)
 
 def check_params(model, params: dict | None, system=None
                  ) -> tuple[dict[str, float], dict[str, float]]:
@@ -58,7 +58,7 @@ def role_variables(ds: xr.Dataset) -> dict[str, xr.DataArray]:
     ...): one variable per role, or the sum where the role is declared
     ``combine="sum"`` (friction braking power of every wheel)."""
     groups: dict[str, list[str]] = {}
-    for name, var in ds.data_vars.items():
+    for name, var in ds.variables.items():  # (not data_vars: see metrics.energy_terms)
         role = var.attrs.get("role")
         if role and role != name:
             groups.setdefault(role, []).append(name)

@@ -51,28 +51,49 @@ from .symbols import time as TIME
 class SolverOptions:
     """Numerical settings (all recorded in the results' provenance).
 
-    abstol, reltol : IDAS tolerances (a state with a declared ``nominal`` gets the
-        absolute tolerance ``max(abstol, reltol * nominal)``). Every segment is a
-        fresh IDAS start (low order, small first step), so the global error grows
-        with the number of segments; the default 1e-10 keeps a 500-segment RC
-        transient within 2e-7 V of the exact solution (1e-8: 3e-6 V). Algebraic
-        variables are left out of IDAS's error test (``suppress_algebraic``): their
-        initial derivative is unknown at each restart.
+    method : the integrator. ``"rosenbrock"`` (default): CasADi's Rosenbrock-Wanner
+        method for stiff ODEs and semi-explicit index-1 DAEs (L-stable, order 5 with
+        an embedded order 4; one Jacobian and one factorisation per step, no Newton
+        iteration). A one-step method starts every segment at full order, so the
+        restarts at events and table kinks cost nothing extra. ``"idas"``: SUNDIALS'
+        variable-order BDF, restarted at order 1 with a small step after each
+        event. On the paper vehicle (NEDC, UDDS at the vehicle tolerances) the
+        Rosenbrock method takes 3-5x fewer steps, is 8-20x more accurate per segment
+        and closes the energy balance to 1e-9 instead of 6e-7
+        (``benchmarks/bench_simulation.py``).
+    abstol, reltol : local error tolerances (a state with a declared ``nominal``
+        gets the absolute tolerance ``max(abstol, reltol * nominal)``: IDAS's
+        per-component tolerance, or a scaling of that state for the Rosenbrock
+        method). Every segment is a fresh start, so the global error grows with
+        the number of segments; the default 1e-10 keeps a 500-segment RC
+        transient within 2e-7 V of the exact solution. Under IDAS, algebraic
+        variables are left out of the error test (``suppress_algebraic``).
+    jit : compile the Rosenbrock integrators to C (CasADi's code generation,
+        :mod:`fchv_dae.core.codegen`) with the C compiler on the ``PATH`` (``$CC``,
+        ``gcc`` or ``cc``) when there is one; without a compiler, or when compiling
+        fails, the CasADi virtual machine runs them (same results). The libraries
+        are kept beside the model in the disk cache (:mod:`fchv_dae.core.model_cache`),
+        so only the first build of a model pays the compilation (~1 s per
+        integrator; up to five: 1, 2, 4, 8 and 16 output points). Calls are 3-4x
+        faster. ``FCHV_DAE_JIT=off`` disables it.
     event_tol : width of the final bracket of an event time [s].
     max_segment : longest step between two guard checks [s] (two crossings of
         one guard closer than this may be missed).
-    chunk : most output points one IDAS call covers. Where the output times are
-        uniform (spacing <= max_segment) and the inputs' slopes constant, one call
-        returns up to ``chunk`` points and the guards are checked at each of
-        them; a call that hits an event is cut at the sub-interval of the
-        crossing. 1 restarts IDAS at every output time.
-    max_num_steps : IDAS step limit per call.
+    chunk : most output points one integrator call covers. Where the output times
+        are uniform (spacing <= max_segment) and the inputs' slopes constant, one
+        call returns up to ``chunk`` points (in calls of 16, 8, 4 and 2 points) and
+        the guards are checked at each of them; a call that hits an event is cut
+        at the sub-interval of the crossing. 1 makes one call per output time.
+    max_num_steps : integrator step limit per call (per output interval for the
+        Rosenbrock method).
     max_event_iterations : limit of cascaded events at one time instant.
     max_events : limit of events over a run (protects against chattering).
     """
 
+    method: str = "rosenbrock"
     abstol: float = 1e-12
     reltol: float = 1e-10
+    jit: bool = False
     event_tol: float = 1e-9
     max_segment: float = 1.0
     chunk: int = 16
@@ -80,8 +101,53 @@ class SolverOptions:
     max_event_iterations: int = 50
     max_events: int = 100000
 
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ParameterError(f"SolverOptions.method = {self.method!r} is not an integrator "
+                                 f"here; use one of {', '.join(METHODS)}")
+
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
+
+
+#: The integrators SolverOptions.method can name (CasADi plugins).
+METHODS = ("rosenbrock", "idas")
+#: Output points per multi-point call (a run of k points is split into these).
+GRID_SIZES = (16, 8, 4, 2)
+
+
+class _Buffered:
+    """A CasADi Function evaluated through its buffer (``Function.buffer()``).
+
+    CasADi's usual call converts every numpy argument and result: ~40 us per call
+    on this model whatever the function does (measured: 0.6 us through the buffer),
+    which was ~20 % of a UDDS run (~7,000 calls). Here the arguments are copied into
+    preallocated arrays and the results copied out of others (every argument and
+    result dense, column-major). When the evaluation fails, the Function is called
+    the usual way on the same arguments so that CasADi's own error is raised.
+    """
+
+    def __init__(self, f: ca.Function):
+        self.f = f
+        self._buf, self._eval = f.buffer()
+        self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self._args):
+            assert f.sparsity_in(i).is_dense(), f"{f.name()}: sparse input {i}"
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            assert f.sparsity_out(i).is_dense(), f"{f.name()}: sparse output {i}"
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        """Results (copies) for the first ``len(args)`` arguments (the others zero)."""
+        for a, v in zip(self._args, args):
+            a[:] = v
+        self._eval()
+        if self._buf.ret():
+            self.f(*[a.copy() for a in self._args])  # raises CasADi's error message
+            raise RuntimeError(f"evaluation of {self.f.name()} failed")
+        return [r.copy() for r in self._res]
 
 
 class CompiledModel:
@@ -150,43 +216,56 @@ class CompiledModel:
         self.full_names = full_names
         self.res_fun = ca.Function("residual", [x, wz, p, d, u, du, t],
                                    [ca.vertcat(*[trf(e.residual) for e in fs.equations])])
-        # integrator in scaled time
-        u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
-        P = ca.vertcat(p, d, u0, du, t0, h)
-        sargs = (x, zz, p, d, u0 + du * tau * h, du, t0 + tau * h)
-        dae = {"x": x, "p": P, "t": tau, "ode": h * self.ode_fun(*sargs)}
-        if nz:
-            dae.update({"z": zz, "alg": self.alg_fun(*sargs)})
         o = self.options
-        iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
-                 "calc_ic": True, "suppress_algebraic": True,
-                 "print_stats": False,
-                 # SUNDIALS warnings off; IDACalcIC's line-search failures are handled
-                 # by the fallback below, and the message CasADi prints anyway goes to
-                 # the fchv_dae.solver log (fchv_dae.log.solver_output)
-                 "disable_internal_warnings": True}
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
         # per-state absolute tolerances from declared nominal values: reltol*nominal
-        # (never tighter than abstol); the algebraic entries are out of the error
-        # test (suppress_algebraic)
+        # (never tighter than abstol)
         self.abstol_states = np.array([max(o.abstol, o.reltol * abs(nom))
                                        if (nom := fs.info[n].nominal) else o.abstol
                                        for n in self.x_names])
-        if np.any(self.abstol_states != o.abstol):
-            iopts["abstolv"] = [*map(float, self.abstol_states), *[o.abstol] * nz]
+        # the Rosenbrock method has one absolute tolerance: a state with a larger one
+        # is integrated scaled, x = s * xs with s = abstol_i / abstol, which gives
+        # xs the tolerance abstol and x the tolerance abstol_i
+        self._x_scale = (self.abstol_states / o.abstol if o.method == "rosenbrock"
+                         else np.ones(ns))
+        scaled = bool(np.any(self._x_scale != 1.0))
+        xs = ca.SX.sym("xs", ns) if scaled else x
+        # integrator in scaled time
+        u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
+        P = ca.vertcat(p, d, u0, du, t0, h)
+        sargs = (xs * ca.DM(self._x_scale) if scaled else x, zz, p, d, u0 + du * tau * h, du,
+                 t0 + tau * h)
+        ode = h * self.ode_fun(*sargs)
+        dae = {"x": xs, "p": P, "t": tau, "ode": ode / ca.DM(self._x_scale) if scaled else ode}
+        if nz:
+            dae.update({"z": zz, "alg": self.alg_fun(*sargs)})
+        if o.method == "idas":
+            iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
+                     "calc_ic": True, "suppress_algebraic": True,
+                     "print_stats": False,
+                     # SUNDIALS warnings off; IDACalcIC's line-search failures are
+                     # handled by the fallback in _integrate, and the message CasADi
+                     # prints anyway goes to the fchv_dae.solver log
+                     "disable_internal_warnings": True}
+            if np.any(self.abstol_states != o.abstol):
+                iopts["abstolv"] = [*map(float, self.abstol_states), *[o.abstol] * nz]
+        else:
+            iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps}
         self._dae, self._iopts = dae, iopts
+        # the disk-cache key (set by compile_model): C libraries of the integrators
+        # are kept beside the cache entry under it
+        self._cache_key: str | None = None
         # consistent initialisation: solve alg(z; x, ...) = 0
         par = ca.vertcat(x, p, d, u, du, t)
         self._g_fun = ca.Function("g", [zz, par], [F]) if nz else None
-        self._make_solvers()
         # guards, conditions, actions
         ev = fs.events
         self.event_names = [e.name for e in ev]
         self.event_dir = np.array([e.direction for e in ev], dtype=float)
         self.event_has_cond = np.array([e.condition is not None for e in ev], dtype=bool)
-        self.guard_fun = ca.Function("guards", args, [ca.vertcat(*[tr(e.guard) for e in ev])
-                                                      if ev else ca.SX(0, 1)])
+        self.guard_fun = ca.Function("guards", args, [ca.densify(ca.vertcat(
+            *[tr(e.guard) for e in ev])) if ev else ca.SX(0, 1)])
         # guards and their enabling conditions in one call on one packed vector:
         # CasADi's per-argument conversion of numpy arrays dominates the cost of
         # such small functions (about 80 us for seven arguments, 25 us for one)
@@ -195,8 +274,8 @@ class CompiledModel:
         self.cond_fun = ca.Function("conditions", [d, p], [ca.vertcat(
             *[tr(e.condition) if e.condition is not None else ca.SX(1) for e in ev])
             if ev else ca.SX(0, 1)])
-        self._gc_fun = ca.Function("guards_conds", [w], [ca.vertcat(
-            self.guard_fun(*args), self.cond_fun(d, p))])
+        self._gc_fun = ca.Function("guards_conds", [w], [ca.densify(ca.vertcat(
+            self.guard_fun(*args), self.cond_fun(d, p)))])
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
@@ -208,15 +287,16 @@ class CompiledModel:
             for s, val in e.reinit.items():
                 xnew[xsym[s]] = tr(val)
             self.action_funs.append(ca.Function(f"act_{len(self.action_funs)}", args,
-                                                [ca.vertcat(*dnew) if nd else ca.SX(0, 1),
-                                                 ca.vertcat(*xnew)]))
+                                                [ca.densify(ca.vertcat(*dnew)) if nd
+                                                 else ca.SX(0, 1),
+                                                 ca.densify(ca.vertcat(*xnew))]))
         if fs.assigns:
             cur = d
             for a in fs.assigns:
                 k = dsym[a.target]
                 val = ca.Function("tmp", [d, p], [tr(a.expr)])(cur, p)
                 cur = ca.vertcat(cur[:k], val, cur[k + 1:])
-            self.assign_fun = ca.Function("assigns", [d, p], [cur])
+            self.assign_fun = ca.Function("assigns", [d, p], [ca.densify(cur)])
         else:
             self.assign_fun = None
         self.terminal = [e.terminal for e in ev]
@@ -235,30 +315,61 @@ class CompiledModel:
         self.start_fun = ca.Function("start", [p], [ca.vertcat(
             *[tr(fs.start[n]) for n in self.x_names])])
         self.guess = np.array([fs.guess.get(n, 0.0) for n in self.z_names])
+        self._make_solvers()
 
     def _make_solvers(self) -> None:
-        """The IDAS integrator and the Newton solvers (CasADi plugins: rebuilt, not
+        """The integrators and the Newton solvers (CasADi plugins: rebuilt, not
         stored, by the disk cache; KINSOL cannot be deserialised)."""
-        self.integrator = ca.integrator("dae", "idas", self._dae, 0.0, 1.0, self._iopts)
+        self._integrators: dict[int, ca.Function] = {}  # by number of output points
         # IDACalcIC can fail its line search on an already consistent point; the
         # initial values handed to IDAS are always consistent (Newton solve after
         # each event, IDAS's own end values otherwise), so a second integrator that
         # skips IDACalcIC is the fallback.
         self._integrator_noic = None
-        self._grid_integrators: dict[int, ca.Function] = {}
-        self._grid_guards: dict[int, ca.Function] = {}
+        self._grid_guards: dict[int, _Buffered] = {}
+        self._gc = _Buffered(self._gc_fun)
+        self._actions = [_Buffered(f) for f in self.action_funs]
+        self._assign = _Buffered(self.assign_fun) if self.assign_fun is not None else None
         g = self._g_fun
         if g is not None:
-            self._init_newton = ca.rootfinder("init", "newton", g,
-                                              {"abstol": 1e-10, "max_iter": 100,
-                                               "error_on_fail": True})
+            self._init_newton = _Buffered(ca.rootfinder("init", "newton", g,
+                                                        {"abstol": 1e-10, "max_iter": 100,
+                                                         "error_on_fail": True}))
             self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
                                               {"abstol": 1e-10, "max_iter": 500,
                                                "error_on_fail": True, "strategy": "linesearch",
                                                "disable_internal_warnings": True})
 
-    _PLUGINS = ("integrator", "_integrator_noic", "_grid_integrators", "_grid_guards",
-                "_init_newton", "_init_kinsol")
+    _PLUGINS = ("_integrators", "_integrator_noic", "_grid_guards", "_gc", "_actions",
+                "_assign", "_init_newton", "_init_kinsol")
+
+    def _integrator(self, k: int) -> _Buffered:
+        """The integrator over scaled time [0, 1] returning ``k`` equally spaced points
+        (built on first use)."""
+        F = self._integrators.get(k)
+        if F is None:
+            F = self._integrators[k] = _Buffered(self._build_integrator(k))
+        return F
+
+    def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
+        name = f"dae{k}" if calc_ic else f"dae{k}_noic"
+        grid = 1.0 if k == 1 else [i / k for i in range(1, k + 1)]
+        if self.options.method == "idas":
+            return ca.integrator(name, "idas", self._dae, 0.0, grid,
+                                 dict(self._iopts, calc_ic=calc_ic))
+        def build():
+            return ca.integrator(name, "rosenbrock", self._dae, 0.0, grid, self._iopts)
+
+        if self.options.jit:
+            from . import model_cache
+            from .codegen import compiled
+
+            key = self._cache_key
+            folder = model_cache.cache_dir() if key else None
+            C = compiled(name, build, folder, f"{key}-{name}" if key else name)
+            if C is not None:
+                return C
+        return build()
 
     def __getstate__(self) -> dict:
         # pickled inside casadi.global_pickle_context() (the DAE is SX): see model_cache
@@ -359,7 +470,7 @@ class CompiledModel:
             return zz
         par = np.concatenate([x, p, d, u, du, [t]])
         try:
-            out = np.array(self._init_newton(zz, par)).ravel()
+            out = self._init_newton(zz, par)[0]
             interrupts.check()
             return out
         except RuntimeError as exc:
@@ -404,9 +515,10 @@ class CompiledModel:
 
     def _integrate(self, x, zz, p, d, u0, du, t0, h):
         P = np.concatenate([p, d, u0, du, [t0, h]])
+        sc = self._x_scale
         try:
-            with solver_output():  # SUNDIALS' own messages go to the fchv_dae.solver log
-                r = self.integrator(x0=x, z0=zz, p=P)
+            with solver_output():  # the solvers' own messages go to the fchv_dae.solver log
+                xf, zf = self._integrator(1)(x / sc, zz, P)[:2]
         except RuntimeError as exc:
             interrupts.check_failure(exc)
             if "IDACalcIC" not in str(exc):
@@ -414,27 +526,21 @@ class CompiledModel:
             solver_logger.debug("t = %.9g s: IDACalcIC failed (%s); step taken without it",
                                 t0, str(exc).splitlines()[-1])
             if self._integrator_noic is None:
-                self._integrator_noic = ca.integrator("dae_noic", "idas", self._dae, 0.0, 1.0,
-                                                      dict(self._iopts, calc_ic=False))
+                self._integrator_noic = _Buffered(self._build_integrator(1, calc_ic=False))
             with solver_output():
-                r = self._integrator_noic(x0=x, z0=zz, p=P)
+                xf, zf = self._integrator_noic(x / sc, zz, P)[:2]
         interrupts.check()
-        return np.array(r["xf"]).ravel(), (np.array(r["zf"]).ravel() if self.z_names
-                                            else zz)
+        return xf * sc, (zf if self.z_names else zz)
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k):
-        """One IDAS call over ``[t0, t0 + h]`` returning ``k`` equally spaced points."""
-        integ = self._grid_integrators.get(k)
-        if integ is None:
-            grid = [float(i) / k for i in range(1, k + 1)]
-            integ = ca.integrator(f"dae_grid{k}", "idas", self._dae, 0.0, grid, self._iopts)
-            self._grid_integrators[k] = integ
+        """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
+        points (``k`` in :data:`GRID_SIZES`)."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
         with solver_output():
-            r = integ(x0=x, z0=zz, p=P)
+            xf, zf = self._integrator(k)(x / self._x_scale, zz, P)[:2]
         interrupts.check()
-        X = np.array(r["xf"]).reshape(len(x), k)
-        Z = np.array(r["zf"]).reshape(len(zz), k) if self.z_names else np.zeros((0, k))
+        X = xf.reshape(k, len(x)).T * self._x_scale[:, None]
+        Z = zf.reshape(k, len(zz)).T if self.z_names else np.zeros((0, k))
         return X, Z
 
     def _guards_grid(self, X, Z, p, d, U, du, ts):
@@ -443,12 +549,15 @@ class CompiledModel:
         k = X.shape[1]
         fn = self._grid_guards.get(k)
         if fn is None:
-            fn = self._grid_guards[k] = self.guard_fun.map(k)
-        return np.array(fn(X, Z, p, d, U, du, ts.reshape(1, -1))).reshape(-1, k)
+            fn = self._grid_guards[k] = _Buffered(  # p, d and du shared by the k points
+                self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], []))
+        G = fn(X.ravel(order="F"), Z.ravel(order="F"), p, d, U.ravel(order="F"), du, ts)[0]
+        return G.reshape(k, -1).T
 
     def _uniform_ahead(self, tout, j, tc, b):
         """How many output times from ``tout[j]`` on are equally spaced after ``tc``
-        and inside ``(tc, b]`` (at most ``options.chunk``), and their spacing."""
+        and inside ``(tc, b]`` (at most ``options.chunk``; the largest of
+        :data:`GRID_SIZES` that fits, 0 for none), and their spacing."""
         o = self.options
         ahead = tout[j:j + o.chunk]
         if len(ahead) < 2:
@@ -460,7 +569,7 @@ class CompiledModel:
         ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
                                    <= eps)
         k = len(ok) if ok.all() else int(np.argmin(ok))
-        return k, dt
+        return max((g for g in GRID_SIZES if g <= k), default=0), dt
 
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
@@ -684,7 +793,7 @@ class CompiledModel:
         """Guard values and which events are enabled (their condition holds)."""
         if not self.event_names:
             return np.zeros(0), np.zeros(0, dtype=bool)
-        r = np.array(self._gc_fun(np.concatenate([x, zz, p, d, u, du, [t]]))).ravel()
+        r = self._gc(np.concatenate([x, zz, p, d, u, du, [t]]))[0]
         k = self._n_guards
         return r[:k], r[k:] > 0.5
 
@@ -766,14 +875,13 @@ class CompiledModel:
     def _fire(self, fired, te, x, zz, p, d, u, du, log):
         d_new, x_new = d.copy(), x.copy()
         for k in fired:
-            dk, xk = self.action_funs[k](x, zz, p, d, u, du, te)
-            dk, xk = np.array(dk).ravel(), np.array(xk).ravel()
+            dk, xk = self._actions[k](x, zz, p, d, u, du, [te])
             changed = dk != d
             d_new[changed] = dk[changed]
             xc = xk != x
             x_new[xc] = xk[xc]
         if self.assign_fun is not None:
-            d_new = np.array(self.assign_fun(d_new, p)).ravel()
+            d_new = self._assign(d_new, p)[0]
         for k in fired:
             log.append(self._log_entry(te, self.event_names[k], d, d_new))
             if self.terminal[k]:
@@ -805,7 +913,7 @@ class CompiledModel:
 
     def _cascade(self, te, x, zz, p, d, u, du, log, initial=False):
         if initial and self.assign_fun is not None:
-            d2 = np.array(self.assign_fun(d, p)).ravel()
+            d2 = self._assign(d, p)[0]
             if not np.array_equal(d2, d):
                 d = d2
                 zz = self._solve_alg(zz, x, p, d, u, du, te)
@@ -883,6 +991,7 @@ def compile_model(system, options: SolverOptions | None = None) -> CompiledModel
     flat = system if isinstance(system, FlatSystem) else flatten(system)
     model = CompiledModel(flat, options)
     if key:
+        model._cache_key = key  # C libraries of its integrators are kept under it
         model_cache.store(key, model)
     return model
 

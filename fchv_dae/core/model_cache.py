@@ -21,12 +21,14 @@ without flattening (which is the cost to save):
 A model whose tree cannot be pickled is simply not cached. Equations that
 read anything else (globals of another module, files) are not covered by the key:
 set ``FCHV_DAE_CACHE=off`` for such a model. Entries are pickles
-(CasADi functions serialised with ``casadi.global_pickle_context``, the IDAS
-and Newton plugins rebuilt on load) written atomically; an entry that cannot be
+(CasADi functions serialised with ``casadi.global_pickle_context``, the
+integrator and Newton plugins rebuilt on load) written atomically; an entry that cannot be
 read is ignored and rewritten. The folder is ``$FCHV_DAE_CACHE`` if set (``off``
 or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
 (``~/.cache/fchv_dae``); it keeps the :data:`KEEP` most recently written entries
-(~0.7 MB each for the paper vehicle). Delete the folder to clear it.
+(~0.7 MB each for the paper vehicle) with their compiled integrators
+(``<key>-dae<k>.so``, ~0.1 MB each: :mod:`fchv_dae.core.codegen`). Delete the folder
+to clear it.
 """
 
 from __future__ import annotations
@@ -158,5 +160,7 @@ def store(key: str, model) -> None:
         entries = sorted(folder.glob("*.pkl"), key=lambda f: f.stat().st_mtime)
         for old in entries[:-KEEP]:
             old.unlink(missing_ok=True)
+            for lib in folder.glob(f"{old.stem}-*.so"):  # its compiled integrators
+                lib.unlink(missing_ok=True)
     except Exception:  # noqa: BLE001 - a cache is an optimisation, never an error
         return

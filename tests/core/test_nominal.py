@@ -1,9 +1,11 @@
 """Per-state absolute tolerances from declared nominal values (Variable(nominal=...))."""
 
 import numpy as np
+import pytest
 
 from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
 from fchv_dae.core import SolverOptions, System, Variable, compile_model
+from fchv_dae.core.casadi_backend import METHODS
 
 
 class NominalCapacitor(Capacitor):
@@ -20,15 +22,21 @@ def _rc(cap):
     return rc
 
 
-def test_nominal_sets_the_state_abstol_and_keeps_the_answer():
-    opts = SolverOptions(reltol=1e-8, abstol=1e-12)
+@pytest.mark.parametrize("method", METHODS)
+def test_nominal_sets_the_state_abstol_and_keeps_the_answer(method):
+    opts = SolverOptions(method=method, reltol=1e-8, abstol=1e-12)
     plain = compile_model(_rc(Capacitor(C=1e-3)), opts)
     nom = compile_model(_rc(NominalCapacitor(C=1e-3)), opts)
     assert plain.abstol_states.tolist() == [1e-12]
-    assert "abstolv" not in plain._iopts
     np.testing.assert_allclose(nom.abstol_states, [1e-8 * 100.0])
-    assert len(nom._iopts["abstolv"]) == len(nom.x_names) + len(nom.z_names)
+    if method == "idas":  # IDAS's per-component absolute tolerances
+        assert "abstolv" not in plain._iopts
+        assert len(nom._iopts["abstolv"]) == len(nom.x_names) + len(nom.z_names)
+    else:  # one absolute tolerance: the state is integrated scaled by abstol_i/abstol
+        assert plain._x_scale.tolist() == [1.0]
+        np.testing.assert_allclose(nom._x_scale, [1e-6 / 1e-12])
     t = np.linspace(0, 0.5, 51)
     exact = 10 * (1 - np.exp(-t / 0.1))  # RC = 0.1 s
-    # reltol * nominal = 1e-6 V per step: the transient stays within 1e-5 V
+    # reltol * nominal = 1e-6 V per step: the transient stays within 1e-5 V (and a
+    # scaling not undone would be off by a factor 1e6)
     np.testing.assert_allclose(nom.simulate(t)["c.v"].values, exact, atol=1e-5)

@@ -58,23 +58,28 @@ def test_retry_path_reraises_an_interrupt(monkeypatch, grid):
 
 
 def test_signal_during_a_solver_call_is_delivered_after_it(monkeypatch):
-    """SIGINT while IDAS runs: the call finishes undisturbed, then the run stops."""
+    """SIGINT while the integrator runs: the call finishes undisturbed, then the run stops."""
     from tests.core.conftest import hysteresis_circuit
 
     m = compile_model(hysteresis_circuit())
     t = np.array([0.0, 0.5])
     expected = m.simulate(t)
-    real = m.integrator
+    real = m._integrator
     seen = []
 
-    def with_signal(**kw):
-        if not seen:
-            os.kill(os.getpid(), signal.SIGINT)  # arrives "inside" the IDAS call
-        out = real(**kw)
-        seen.append(interrupts.pending())
-        return out
+    def with_signal(k):
+        integrate = real(k)
 
-    monkeypatch.setattr(m, "integrator", with_signal)
+        def call(*args):
+            if not seen:
+                os.kill(os.getpid(), signal.SIGINT)  # arrives "inside" the solver call
+            out = integrate(*args)
+            seen.append(interrupts.pending())
+            return out
+
+        return call
+
+    monkeypatch.setattr(m, "_integrator", with_signal)
     with pytest.raises(KeyboardInterrupt):
         m.simulate(t)
     assert seen == [True]  # deferred over the call, delivered right after it
@@ -92,7 +97,9 @@ def test_failure_with_pending_signal_is_an_interrupt():
 
 def _long_cycle(tmp_path):
     c = fd.cycles.get("WLTC3b")
-    reps = 5
+    # long enough that every signal below arrives mid-run on a fast machine
+    # (~0.3 ms per simulated second at best: 54,000 s take > 15 s)
+    reps = 30
     t = np.concatenate([c.time[:-1] + k * c.time[-1] for k in range(reps)] + [[reps * c.time[-1]]])
     v = np.concatenate([c.speed[:-1]] * reps + [[c.speed[-1]]])
     path = tmp_path / "long.csv"

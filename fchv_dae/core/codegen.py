@@ -1,0 +1,93 @@
+"""C code of CasADi functions, compiled with the C compiler on the PATH.
+
+:func:`compiled` writes a Function as C (CasADi's ``CodeGenerator``), compiles it
+into a shared library with ``$CC`` or ``gcc`` (``-O1``) and loads it back
+(``casadi.external``). Without a compiler, or when compiling fails, it returns
+None and the caller keeps the CasADi virtual machine (same results, bit for bit
+on the paper vehicle). A library compiled for a cached model is kept beside its
+cache entry (:mod:`fchv_dae.core.model_cache`), so a new process loads it in
+milliseconds instead of compiling again (~1 s per integrator at ``-O1``; ``-O2``:
+1.3 s for 12 % faster calls, ``-O0``: 0.4 s for 1.8x slower ones).
+
+Why not CasADi's own ``jit`` option: its shell compiler runs the compiler through
+C's ``system()``, which by POSIX ignores SIGINT in the calling process while the
+compiler runs, so a Ctrl-C (or a SIGINT from a supervisor) during the ~1 s compile
+was lost and the run went on (tests/robust/test_interrupts.py caught it); and its
+binaries outlive the process only embedded in a serialised Function (0.5 MB
+each). Here the compiler is a :mod:`subprocess` child: a signal reaching this
+process is recorded (:mod:`fchv_dae.core.interrupts`) and delivered as soon as
+the compiler returns.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from ..log import solver_logger
+from . import interrupts
+
+#: Flags of every compile (optimisation level: see the module docstring).
+FLAGS = ("-O1", "-fPIC", "-shared")
+
+
+def compiler() -> str | None:
+    """Path of the C compiler (``$CC``, else ``gcc``, else ``cc``), or None when there
+    is none or ``FCHV_DAE_JIT=off``."""
+    if os.environ.get("FCHV_DAE_JIT", "").strip().lower() in ("off", "0", "no"):
+        return None
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and (path := shutil.which(name)):
+            return path
+    return None
+
+
+def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | None:
+    """The Function ``build()`` (named ``name``) as compiled C: loaded from
+    ``folder/<tag>.so`` when that library exists, else generated, compiled and (when
+    ``folder`` is given) stored there atomically; None when there is no compiler or
+    the compile fails."""
+    if folder is not None:
+        lib = folder / f"{tag}.so"
+        if lib.exists():
+            try:
+                return ca.external(name, str(lib))
+            except RuntimeError as exc:  # truncated, or built for another machine
+                solver_logger.debug("compiled library %s unusable (%s); rebuilt", lib, exc)
+    cc = compiler()
+    if cc is None:
+        return None
+    f = build()
+    with tempfile.TemporaryDirectory(prefix="fchv-dae-cc-") as tmp:
+        src = f"{f.name()}.c"
+        gen = ca.CodeGenerator(src, {"with_header": False})
+        gen.add(f)
+        gen.generate(tmp + os.sep)
+        out = Path(tmp) / f"{tag}.so"
+        try:
+            run = subprocess.run([cc, *FLAGS, src, "-o", out.name, "-lm"], cwd=tmp,
+                                 capture_output=True, text=True, check=False)
+        except OSError as exc:
+            run, err = None, str(exc)
+        interrupts.check()  # a signal during the compile stops the run here
+        if run is None or run.returncode != 0:
+            err = err if run is None else run.stderr.strip().splitlines()[-1:]
+            solver_logger.debug("compiling %s with %s failed (%s); the CasADi virtual "
+                                "machine runs it", f.name(), cc, err)
+            return None
+        if folder is not None:
+            try:
+                part = folder / f"{tag}.so.{os.getpid()}.part"
+                folder.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(out, part)
+                os.replace(part, folder / f"{tag}.so")
+                out = folder / f"{tag}.so"
+            except OSError as exc:  # a cache that cannot be written: load from tmp
+                solver_logger.debug("compiled library not kept (%s)", exc)
+                part.unlink(missing_ok=True)
+        return ca.external(f.name(), str(out))
