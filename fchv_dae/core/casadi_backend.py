@@ -141,7 +141,7 @@ class _Buffered:
 
     def __call__(self, *args) -> list[np.ndarray]:
         """Results (copies) for the first ``len(args)`` arguments (the others zero)."""
-        for a, v in zip(self._args, args):
+        for a, v in zip(self._args, args):  # noqa: B905 - fewer args: the rest stay zero
             a[:] = v
         self._eval()
         if self._buf.ret():
