@@ -48,7 +48,51 @@ def main():
         fd.simulate(veh, c)
         m = median_time(lambda c=c: fd.simulate(veh, c), n=3)
         print(f"{name} median of 3: {m:.3f} s, real-time factor {c.duration / m:.0f}x")
+    # the same model under IDAS on the CasADi virtual machine (the solver before #13)
+    import dataclasses
+
+    from fchv_dae.simulation import VEHICLE_OPTIONS
+
+    idas = dataclasses.replace(VEHICLE_OPTIONS, method="idas", jit=False)
+    for name in ("NEDC", "UDDS"):
+        c = fd.cycles.get(name)
+        a = fd.simulate(veh, c, options=idas).attrs
+        b = fd.simulate(veh, c).attrs
+        m = median_time(lambda c=c: fd.simulate(veh, c, options=idas), n=3)
+        print(f"{name} with IDAS, no C: median of 3 {m:.3f} s; H2 {a['h2_consumed_g']:.6f} g "
+              f"(Rosenbrock {b['h2_consumed_g']:.6f} g), energy balance "
+              f"{a['energy_balance_error']:.1e} ({b['energy_balance_error']:.1e})")
     profile_nedc(fd, veh, cyc)
+
+
+def count_steps(fd, veh, cyc):
+    """Integrator calls and steps of one run (on the virtual-machine integrators,
+    which keep their statistics; the compiled ones take the same steps)."""
+    import dataclasses
+
+    from fchv_dae.core.casadi_backend import cached_model
+    from fchv_dae.simulation import VEHICLE_OPTIONS
+
+    opts = dataclasses.replace(VEHICLE_OPTIONS, jit=False)
+    model = cached_model(veh, opts)
+    steps = {"calls": 0, "steps": 0}
+    build = model._integrator
+
+    def counted(k):
+        integrate = build(k)
+
+        def call(*a):
+            out = integrate(*a)
+            st = integrate.f.stats()
+            steps["calls"] += 1
+            steps["steps"] += st.get("nsteps", st.get("n_steps", 0))
+            return out
+
+        return call
+
+    model._integrator = counted
+    fd.simulate(veh, cyc, options=opts)
+    return steps
 
 
 def profile_nedc(fd, veh, cyc):
@@ -60,22 +104,11 @@ def profile_nedc(fd, veh, cyc):
     from fchv_dae.simulation import VEHICLE_OPTIONS
 
     model = cached_model(veh, VEHICLE_OPTIONS)
-    steps = {"calls": 0, "steps": 0}
-    grid = model._integrate_grid
-
-    def counted(*a):
-        out = grid(*a)
-        st = model._grid_integrators[a[-1]].stats()
-        steps["calls"] += 1
-        steps["steps"] += st["nsteps"]
-        return out
-
-    model._integrate_grid = counted
+    steps = count_steps(fd, veh, cyc)
     prof = cProfile.Profile()
     prof.enable()
     ds = fd.simulate(veh, cyc)
     prof.disable()
-    del model._integrate_grid
     st = pstats.Stats(prof)
     total = st.total_tt
     rows = {}
@@ -83,8 +116,9 @@ def profile_nedc(fd, veh, cyc):
         if file.endswith(("casadi_backend.py", "results.py", "simulation.py", "metrics.py")):
             rows[fn] = ct
     print(f"\nprofile of one NEDC run (cumulative times, nested calls counted in each):"
-          f"\n  {total:.3f} s under cProfile, {ds.attrs['n_events']} "
-          f"events; {steps['calls']} multi-point IDAS calls took {steps['steps']} steps")
+          f"\n  {total:.3f} s under cProfile, {ds.attrs['n_events']} events; "
+          f"{steps['calls']} integrator calls ({model.options.method}) took "
+          f"{steps['steps']} steps")
     for fn in ("_integrate_grid", "_integrate", "handle", "_locate", "_time_event",
                "_guards_en", "_guards_grid", "_fire", "_cascade", "_solve_alg",
                "make_dataset", "compute_metrics"):

@@ -85,7 +85,10 @@ class SolverOptions:
         the guards are checked at each of them; a call that hits an event is cut
         at the sub-interval of the crossing. 1 makes one call per output time.
     max_num_steps : integrator step limit per call (per output interval for the
-        Rosenbrock method).
+        Rosenbrock method, whose intervals are at most ``max_segment`` long; the
+        paper vehicle takes 15-50 steps per second). A call that fails costs up to
+        this many steps before the retry at half length: at 20,000 a pendulum whose
+        index reduction turns singular took 18 s to report it, at 2,000 1.8 s.
     max_event_iterations : limit of cascaded events at one time instant.
     max_events : limit of events over a run (protects against chattering).
     """
@@ -97,7 +100,7 @@ class SolverOptions:
     event_tol: float = 1e-9
     max_segment: float = 1.0
     chunk: int = 16
-    max_num_steps: int = 20000
+    max_num_steps: int = 2000
     max_event_iterations: int = 50
     max_events: int = 100000
 
@@ -484,6 +487,14 @@ class CompiledModel:
             self._raise(f"consistent initialisation failed at t = {t:.6g} s ({exc})",
                         t, d, x, zz, p, u, du)
 
+    def _failed(self, exc) -> str:
+        """What the integrator's failure says, in one phrase."""
+        last = str(exc).splitlines()[-1] if str(exc) else ""
+        if self.options.method == "rosenbrock" and last.endswith("Evaluation failed"):
+            last = (f"step limit reached (max_num_steps = {self.options.max_num_steps} per "
+                    "output interval) or a step that cannot meet the tolerance")
+        return f"the integrator ({self.options.method}) failed: {last}"
+
     def _mode(self, d) -> dict:
         out = {}
         for n, v in zip(self.d_names, d, strict=True):
@@ -735,9 +746,8 @@ class CompiledModel:
                             if h > 1e-3 * o.max_segment:
                                 h *= 0.5
                                 continue
-                            self._raise(f"IDAS failed on [{tc:.6g}, {tc + h:.6g}] s: "
-                                        f"{str(exc).splitlines()[-1]}", tc, d, x, zz, p,
-                                        uc, du)
+                            self._raise(f"{self._failed(exc)} on [{tc:.6g}, {tc + h:.6g}] s",
+                                        tc, d, x, zz, p, uc, du)
                     t1 = target if h == target - tc else tc + h
                     g1 = self._guards(x1, zz1, p, d, u_at(t1), du, t1)
                     cand = self._crossed(g0, g1, en)
@@ -848,10 +858,9 @@ class CompiledModel:
                 try:
                     xm, zzm = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a, m - a)
                 except RuntimeError as exc:
-                    self._raise(f"IDAS failed while locating event {self.event_names[k]!r} "
-                                f"on [{t0 + a:.9g}, {t0 + m:.9g}] s: "
-                                f"{str(exc).splitlines()[-1]}", t0 + a, d, xa, zza, p,
-                                u_at(t0 + a), du)
+                    self._raise(f"{self._failed(exc)} while locating event "
+                                f"{self.event_names[k]!r} on [{t0 + a:.9g}, {t0 + m:.9g}] s",
+                                t0 + a, d, xa, zza, p, u_at(t0 + a), du)
                 gm_all = self._guards(xm, zzm, p, d, u_at(t0 + m), du, t0 + m)
                 fm = s[k] * gm_all[k]
                 if fm > 0:

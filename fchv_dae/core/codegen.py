@@ -76,7 +76,9 @@ def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | N
             run, err = None, str(exc)
         interrupts.check()  # a signal during the compile stops the run here
         if run is None or run.returncode != 0:
-            err = err if run is None else run.stderr.strip().splitlines()[-1:]
+            if run is not None:  # the compiler's first error line
+                lines = run.stderr.splitlines()
+                err = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "")
             solver_logger.debug("compiling %s with %s failed (%s); the CasADi virtual "
                                 "machine runs it", f.name(), cc, err)
             return None
