@@ -161,9 +161,9 @@ class Port:
         self.unit = unit
         self.name = ""
         if unit is not None:
-            from .units import parse_unit
+            from .unit_memo import check
 
-            parse_unit(unit, f"Port({cls.__name__}, {description!r})")
+            check(unit, f"Port({cls.__name__}, {description!r})")
 
     def __set_name__(self, owner, name):
         self.name = name

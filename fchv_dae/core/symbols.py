@@ -81,13 +81,14 @@ class Declaration:
                              f"{', '.join(ENERGY_ROLES)}")
         if self.combine not in ("", "sum"):
             raise ValueError(f"combine={self.combine!r}: only 'sum' is known")
-        # an unparsable unit is an error where it is declared (pint reads it)
+        # an unparsable unit is an error where it is declared (pint reads it, or
+        # remembers having accepted it: core/unit_memo.py)
         from ..errors import UnitError
-        from .units import parse_unit
+        from .unit_memo import check
 
         where = f"{type(self).__name__}(unit={self.unit!r}, description={self.description!r})"
         try:
-            parse_unit(self.unit, where)
+            check(self.unit, where)
         except UnitError as exc:
             if isinstance(self.default, str):  # Input("W", "power"): arguments shifted
                 raise UnitError(f"{exc}; the first positional argument is the default "

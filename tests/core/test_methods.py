@@ -1,0 +1,149 @@
+"""Integrator choice (SolverOptions.method) and C code of the integrators (core/codegen.py)."""
+
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fchv_dae as fd
+from fchv_dae.core import SolverOptions, compile_model
+from fchv_dae.core import codegen
+from fchv_dae.core.casadi_backend import METHODS
+from fchv_dae.errors import ParameterError
+
+from .conftest import hysteresis_circuit
+
+needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
+
+
+def _hyst_event_times(t_end=1.0):
+    """The hysteresis RC's switching times from the exponential charge/discharge laws
+    (as in test_simulation.test_hysteresis_event_times)."""
+    ton, toff = 0.08, 0.4
+    t1 = ton * np.log(8 / 2)
+    t2 = t1 + toff * np.log(6 / 4)
+    t3 = t2 + ton * np.log(4 / 2)
+    out = [t1, t2]
+    while out[-1] < t_end:
+        out.append(out[-1] + (t3 - t2 if len(out) % 2 == 0 else t2 - t1))
+    return [e for e in out if e < t_end]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_each_method_locates_the_analytic_event_times(method):
+    # both integrators at the core's default tolerances: event times to 1e-8 s
+    # (located to event_tol = 1e-9 s on a solution accurate to ~1e-10 relative)
+    m = compile_model(hysteresis_circuit(), SolverOptions(method=method))
+    ds = m.simulate(np.linspace(0, 1, 101))
+    np.testing.assert_allclose(ds["event_time"].values, _hyst_event_times(), atol=1e-8,
+                               rtol=0)
+    assert m.options.method in ds.attrs["solver"]
+
+
+def test_unknown_method_is_a_typed_error():
+    with pytest.raises(ParameterError, match=r"SolverOptions.method = 'euler'.*rosenbrock"):
+        SolverOptions(method="euler")
+
+
+def test_paper_vehicle_same_answer_under_both_methods():
+    # issue #13's "same answers": hydrogen within 1e-4 relative of the IDAS answer at
+    # the vehicle tolerances, both energy balances closed below 1e-6
+    import dataclasses
+
+    from fchv_dae.simulation import VEHICLE_OPTIONS
+
+    veh = fd.vehicles.paper_fchv()
+    cyc = fd.cycles.get("ECE15")
+    ros = fd.simulate(veh, cyc).attrs
+    idas = fd.simulate(veh, cyc, options=dataclasses.replace(VEHICLE_OPTIONS, method="idas",
+                                                              jit=False)).attrs
+    assert ros["h2_consumed_g"] == pytest.approx(idas["h2_consumed_g"], rel=1e-4)
+    assert ros["soc_final"] == pytest.approx(idas["soc_final"], abs=1e-5)
+    assert ros["n_events"] == idas["n_events"]
+    assert ros["energy_balance_error"] < 1e-6 and idas["energy_balance_error"] < 1e-6
+
+
+@needs_cc
+def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkeypatch):
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    t = np.linspace(0, 1, 101)
+    vm = compile_model(hysteresis_circuit(), SolverOptions(jit=False))
+    cc = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
+    a, b = vm.simulate(t), cc.simulate(t)
+    assert cc._integrator(1).f.class_name() == "External"  # really compiled C
+    assert vm._integrator(1).f.class_name() == "Rosenbrock"
+    # the same arithmetic: the same numbers to the last bit
+    np.testing.assert_array_equal(a["c.v"].values, b["c.v"].values)
+    np.testing.assert_array_equal(a["event_time"].values, b["event_time"].values)
+    # the libraries sit beside the cache entry, under its key
+    (entry,) = [f for f in tmp_path.glob("*.pkl") if f.stem == cc._cache_key]
+    libs = sorted(f.name for f in tmp_path.glob(f"{entry.stem}-dae*.so"))
+    assert f"{entry.stem}-dae1.so" in libs and len(libs) >= 2
+
+
+@needs_cc
+def test_a_new_process_loads_the_libraries_instead_of_compiling(tmp_path, monkeypatch):
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    t = np.linspace(0, 1, 101)
+    ref = compile_model(hysteresis_circuit(), SolverOptions(jit=True)).simulate(t)
+
+    def no_compile(*a, **k):
+        raise AssertionError("the compiler ran although the library was cached")
+
+    monkeypatch.setattr(codegen.subprocess, "run", no_compile)
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))  # from the cache
+    assert m._integrator(1).f.class_name() == "External"
+    np.testing.assert_array_equal(m.simulate(t)["c.v"].values, ref["c.v"].values)
+
+
+@pytest.mark.parametrize("how", ["off", "no-compiler", "compiler-fails"])
+def test_without_a_working_compiler_the_virtual_machine_runs(tmp_path, monkeypatch, how):
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    if how == "off":
+        monkeypatch.setenv("FCHV_DAE_JIT", "off")
+    elif how == "no-compiler":
+        monkeypatch.setenv("CC", "no-such-cc")
+        monkeypatch.setenv("PATH", str(tmp_path))  # neither gcc nor cc found
+    else:
+        monkeypatch.setenv("CC", "false")  # found, exits 1: a broken toolchain
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
+    ds = m.simulate(np.linspace(0, 1, 101))
+    assert m._integrator(1).f.class_name() == "Rosenbrock"
+    assert list(tmp_path.glob("*.so")) == []
+    np.testing.assert_allclose(ds["event_time"].values, _hyst_event_times(), atol=1e-8)
+
+
+@needs_cc
+def test_a_signal_during_the_compile_stops_the_run(tmp_path, monkeypatch):
+    """SIGINT while the compiler runs is delivered when it returns (CasADi's own jit
+    compiled through system(), which ignores SIGINT in the caller: the run went on)."""
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    real = subprocess.run
+    calls = []
+
+    def run(*a, **k):
+        calls.append(a)
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*a, **k)
+
+    monkeypatch.setattr(codegen.subprocess, "run", run)
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
+    with pytest.raises(KeyboardInterrupt):
+        m.simulate(np.linspace(0, 1, 101))
+    assert len(calls) == 1  # stopped after the first compile, nothing compiled after it
+
+
+def test_a_cached_unit_string_spares_pint_in_a_new_process(tmp_path):
+    # the first process reads the units with pint and remembers them; the second
+    # builds the same vehicle without importing pint
+    env = dict(os.environ, FCHV_DAE_CACHE=str(tmp_path))
+    code = ("import sys, fchv_dae as fd; fd.vehicles.paper_fchv(); "
+            "print('pint' in sys.modules)")
+    first, second = (subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                    capture_output=True, text=True).stdout.strip()
+                     for _ in range(2))
+    assert (first, second) == ("True", "False")
+    assert list(tmp_path.glob("units-*.txt"))
