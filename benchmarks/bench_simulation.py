@@ -81,8 +81,11 @@ def count_steps(fd, veh, cyc):
     def counted(k):
         integrate = build(k)
 
-        def call(*a):
-            out = integrate(*a)
+        def call(*a):  # the usual call: a buffer's evaluation keeps no statistics
+            import numpy as np
+
+            res = integrate.f(*a)
+            out = [np.array(r).ravel(order="F") for r in res]
             st = integrate.f.stats()
             steps["calls"] += 1
             steps["steps"] += st.get("nsteps", st.get("n_steps", 0))

@@ -1,7 +1,8 @@
 """fchv-dae: equation-based fuel-cell hybrid vehicle powertrain models.
 
 Components declare sympy equations, are joined acausally and flattened into a
-hybrid DAE that CasADi/IDAS integrates with located mode events.
+hybrid DAE that CasADi integrates (a Rosenbrock-Wanner method compiled to C, or
+IDAS) with located mode events.
 
 The submodules and ``simulate``/``inspect`` are imported on first use (PEP 562),
 so that ``import fchv_dae`` (and ``fchv --version``) does not pay for sympy,

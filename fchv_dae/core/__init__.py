@@ -1,5 +1,5 @@
 """The modelling language: components, connectors, flattening, structure,
-events and the CasADi/IDAS backend. Knows nothing about vehicles."""
+events and the CasADi backend. Knows nothing about vehicles."""
 
 from .casadi_backend import (
     CompiledModel,

@@ -1,25 +1,33 @@
-"""CasADi backend: compile a flat hybrid DAE once and integrate it with IDAS.
+"""CasADi backend: compile a flat hybrid DAE once and integrate it.
 
-The residual system ``0 = F(der(x), x, z, p, d, u, t)`` is handed to IDAS in
-semi-explicit form: ``dx/dt = w`` with ``w = der(x)`` treated as an extra
-algebraic unknown, ``0 = F(w, x, z, ...)`` (index 1 when the structural check
-passes). Time inside one integrator call is scaled to ``tau`` in [0, 1]
-(``t = t0 + tau*h``) so a single integrator object serves every segment
-length; time-table inputs are linear on each segment (``u = u_a + du*(t-a)``)
-because every table kink (a breakpoint where the slope changes, and the
-table's ends) is a segment boundary (a time event). Where the output times are
-uniform, one IDAS call returns up to ``SolverOptions.chunk`` of them (an
-integrator with an output grid, one per chunk length), and the guards are
+The residual system ``0 = F(der(x), x, z, p, d, u, t)`` is handed to the
+integrator in semi-explicit form: ``dx/dt = w`` with ``w = der(x)`` treated as an
+extra algebraic unknown, ``0 = F(w, x, z, ...)`` (index 1 when the structural
+check passes). The integrator (``SolverOptions.method``) is CasADi's
+Rosenbrock-Wanner method (default; compiled to C where a compiler is found,
+:mod:`fchv_dae.core.codegen`) or SUNDIALS' IDAS. Time inside one integrator call
+is scaled to ``tau`` in [0, 1] (``t = t0 + tau*h``) so a single integrator object
+serves every segment length; time-table inputs are linear on each segment
+(``u = u_a + du*(t-a)``) because every table kink (a breakpoint where the slope
+changes, and the table's ends) is a segment boundary (a time event). Where the
+output times are uniform, one call returns up to ``SolverOptions.chunk`` of them
+(an integrator with an output grid of 16, 8, 4 or 2 points), and the guards are
 evaluated at every returned point in one mapped call; elsewhere one call
 reaches the next output time or segment end. A failed call is retried at half
 length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
 caused is not retried, and interrupts are delivered between solver calls only
-(:mod:`fchv_dae.core.interrupts`).
+(:mod:`fchv_dae.core.interrupts`). The hot CasADi functions are called through
+their buffers (:class:`_Buffered`).
+
+Measured and not kept (UDDS, paper vehicle): one call across several input
+segments, the inputs given as the integrator's per-interval controls so that the
+kinks on output times restart it inside the call, was 0.76 -> 1.47 s (many
+rejected steps after each kink) and lost 4 of 396 events.
 
 Events: after each step every enabled guard is checked for a sign change
-in its direction. CasADi's integrator has no robust event location for IDAS
-(its experimental zero-crossing support covers neither discrete conditions nor
-level-triggered cascades), so the crossing is bracketed and located by the
+in its direction. CasADi's integrators have no robust event location (their
+experimental zero-crossing support covers neither discrete conditions nor
+level-triggered cascades, and reports no event times), so the crossing is bracketed and located by the
 Illinois variant of regula falsi (each trial integrates from the bracket's
 left end; bisection every 8th trial and on a guard flat at zero), down to
 ``event_tol`` seconds. The bracket end on the firing side is
@@ -570,9 +578,9 @@ class CompiledModel:
         and inside ``(tc, b]`` (at most ``options.chunk``; the largest of
         :data:`GRID_SIZES` that fits, 0 for none), and their spacing."""
         o = self.options
-        ahead = tout[j:j + o.chunk]
-        if len(ahead) < 2:
+        if j + 1 >= len(tout) or tout[j + 1] > b:  # (cheap exit: not two output times)
             return 0, 0.0
+        ahead = tout[j:j + o.chunk]
         dt = ahead[0] - tc
         if not 0 < dt <= o.max_segment:
             return 0, 0.0
@@ -635,16 +643,14 @@ class CompiledModel:
         edges = np.unique(np.concatenate(bps))
         nu = len(tabs)
 
-        def input_on(a, b):
-            if nu == 0:
-                return np.zeros(0), np.zeros(0)
-            ua = np.array([np.interp(a, tt, yy) for tt, yy in tabs])
-            ub = np.array([np.interp(b, tt, yy) for tt, yy in tabs])
-            return ua, (ub - ua) / (b - a)
+        # the inputs on every segment [edges[s], edges[s+1]]: u = UA[s] + DU[s] (t - edges[s])
+        UA, UB = (np.array([np.interp(e, tt, yy) for tt, yy in tabs]).T if nu
+                  else np.zeros((len(edges) - 1, 0)) for e in (edges[:-1], edges[1:]))
+        DU = (UB - UA) / np.diff(edges)[:, None]
 
         d = np.array([self.flat.discretes[n] for n in self.d_names], dtype=float)
         x = np.array(self.start_fun(p)).ravel()
-        u, du = input_on(edges[0], edges[1])
+        u, du = UA[0], DU[0]
         self._check_start(x, p, d, u, du, t0, params)
         zz = self._solve_alg(self.guess.copy(), x, p, d, u, du, t0)
         log: list[dict] = []
@@ -679,8 +685,8 @@ class CompiledModel:
         try:
             du_prev = du
             g_end = None
-            for a, b in zip(edges[:-1], edges[1:], strict=True):
-                u_a, du = input_on(a, b)
+            for si, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+                u_a, du = UA[si], DU[si]
                 g_known = g_end  # guards at the current point, when already evaluated
                 if nu and not np.array_equal(du, du_prev):
                     # time event: an input's slope jumps at a table breakpoint, so

@@ -1,6 +1,6 @@
 """Interrupts (Ctrl-C, SIGTERM) delivered at safe points of a simulation.
 
-CasADi polls Python's signal handlers while IDAS or a rootfinder runs. When the
+CasADi polls Python's signal handlers while an integrator or a rootfinder runs. When the
 handler raises (Python's default ``KeyboardInterrupt``), the exception is caught
 inside the C++ code and comes back as a solver failure: a ``RuntimeError``
 ("res failed: KeyboardInterrupt", ``IDA_RES_FAIL``, ``IDA_LSETUP_FAIL``), a
