@@ -84,7 +84,8 @@ def count_steps(fd, veh, cyc):
         def call(*a):  # the usual call: a buffer's evaluation keeps no statistics
             import numpy as np
 
-            res = integrate.f(*a)
+            f = integrate.f
+            res = f(*a, *[np.zeros(f.nnz_in(i)) for i in range(len(a), f.n_in())])
             out = [np.array(r).ravel(order="F") for r in res]
             st = integrate.f.stats()
             steps["calls"] += 1
@@ -94,7 +95,10 @@ def count_steps(fd, veh, cyc):
         return call
 
     model._integrator = counted
-    fd.simulate(veh, cyc, options=opts)
+    try:
+        fd.simulate(veh, cyc, options=opts)
+    finally:
+        del model._integrator
     return steps
 
 
