@@ -27,9 +27,10 @@ rejected steps after each kink) and lost 4 of 396 events.
 Events: after each step every enabled guard is checked for a sign change
 in its direction. CasADi's integrators have no robust event location (their
 experimental zero-crossing support covers neither discrete conditions nor
-level-triggered cascades, and reports no event times), so the crossing is bracketed and located by the
-Illinois variant of regula falsi (each trial integrates from the bracket's
-left end; bisection every 8th trial and on a guard flat at zero), down to
+level-triggered cascades, and reports no event times), so the crossing is
+bracketed and located by the Illinois variant of regula falsi (each trial
+integrates from the bracket's left end; bisection every 8th trial and on a guard
+flat at zero), down to
 ``event_tol`` seconds. The bracket end on the firing side is
 kept, the actions are applied with pre-event values, the algebraic variables
 are re-initialised consistently by a Newton solve (CasADi rootfinder), and
