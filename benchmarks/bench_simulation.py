@@ -54,6 +54,7 @@ def main():
     from fchv_dae.simulation import VEHICLE_OPTIONS
 
     idas = dataclasses.replace(VEHICLE_OPTIONS, method="idas", jit=False)
+    vm = dataclasses.replace(VEHICLE_OPTIONS, jit=False)  # as on a machine without a compiler
     for name in ("NEDC", "UDDS"):
         c = fd.cycles.get(name)
         a = fd.simulate(veh, c, options=idas).attrs
@@ -62,6 +63,9 @@ def main():
         print(f"{name} with IDAS, no C: median of 3 {m:.3f} s; H2 {a['h2_consumed_g']:.6f} g "
               f"(Rosenbrock {b['h2_consumed_g']:.6f} g), energy balance "
               f"{a['energy_balance_error']:.1e} ({b['energy_balance_error']:.1e})")
+        fd.simulate(veh, c, options=vm)
+        m = median_time(lambda c=c: fd.simulate(veh, c, options=vm), n=3)
+        print(f"{name} Rosenbrock, no C (virtual machine): median of 3 {m:.3f} s")
     profile_nedc(fd, veh, cyc)
 
 
