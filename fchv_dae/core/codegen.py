@@ -6,8 +6,9 @@ into a shared library with ``$CC`` or ``gcc`` (``-O1``) and loads it back
 None and the caller keeps the CasADi virtual machine (same results, bit for bit
 on the paper vehicle). A library compiled for a cached model is kept beside its
 cache entry (:mod:`fchv_dae.core.model_cache`), so a new process loads it in
-milliseconds instead of compiling again (~1 s per integrator at ``-O1``; ``-O2``:
-1.3 s for 12 % faster calls, ``-O0``: 0.4 s for 1.8x slower ones).
+milliseconds instead of compiling again (~1 s per integrator at ``-O1``; measured on
+UDDS's integrator calls, best of 7: ``-O2`` 7 % and ``-O3`` 10 % faster calls for 1.7x
+and 2.5x the compile time, ``-O0`` 1.8x slower calls).
 
 Why not CasADi's own ``jit`` option: its shell compiler runs the compiler through
 C's ``system()``, which by POSIX ignores SIGINT in the calling process while the
