@@ -22,6 +22,7 @@ the compiler returns.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import subprocess
@@ -48,18 +49,29 @@ def compiler() -> str | None:
     return None
 
 
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
 def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | None:
     """The Function ``build()`` (named ``name``) as compiled C: loaded from
-    ``folder/<tag>.so`` when that library exists, else generated, compiled and (when
-    ``folder`` is given) stored there atomically; None when there is no compiler or
-    the compile fails."""
+    ``folder/<tag>-<sha256>.so`` when that library exists intact, else generated,
+    compiled and (when ``folder`` is given) stored there atomically; None when there
+    is no compiler or the compile fails."""
     if folder is not None:
-        lib = folder / f"{tag}.so"
-        if lib.exists():
+        # a library is named by its own SHA-256: one that does not match (truncated,
+        # damaged) is never loaded (loading a truncated one crashes the process
+        # with SIGBUS) and is deleted
+        for lib in sorted(folder.glob(f"{tag}-*.so")):
+            if _digest(lib) != lib.stem.rsplit("-", 1)[1]:
+                solver_logger.debug("compiled library %s damaged; removed", lib)
+                lib.unlink(missing_ok=True)
+                continue
             try:
                 return ca.external(name, str(lib))
-            except RuntimeError as exc:  # truncated, or built for another machine
+            except RuntimeError as exc:  # e.g. built for another machine
                 solver_logger.debug("compiled library %s unusable (%s); rebuilt", lib, exc)
+                lib.unlink(missing_ok=True)
     cc = compiler()
     if cc is None:
         return None
@@ -88,8 +100,9 @@ def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | N
                 part = folder / f"{tag}.so.{os.getpid()}.part"
                 folder.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(out, part)
-                os.replace(part, folder / f"{tag}.so")
-                out = folder / f"{tag}.so"
+                lib = folder / f"{tag}-{_digest(part)}.so"
+                os.replace(part, lib)
+                out = lib
             except OSError as exc:  # a cache that cannot be written: load from tmp
                 solver_logger.debug("compiled library not kept (%s)", exc)
                 part.unlink(missing_ok=True)

@@ -27,7 +27,7 @@ read is ignored and rewritten. The folder is ``$FCHV_DAE_CACHE`` if set (``off``
 or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
 (``~/.cache/fchv_dae``); it keeps the :data:`KEEP` most recently written entries
 (~0.7 MB each for the paper vehicle) with their compiled integrators
-(``<key>-dae<k>.so``, ~0.1 MB each: :mod:`fchv_dae.core.codegen`). Delete the folder
+(``<key>-dae<k>-<sha256>.so``, ~0.1 MB each: :mod:`fchv_dae.core.codegen`). Delete the folder
 to clear it.
 """
 

@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from fchv_dae.core.casadi_backend import METHODS
 from fchv_dae.errors import ParameterError
 
 from .conftest import hysteresis_circuit
+
+REPO = Path(__file__).resolve().parents[2]
 
 needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
 
@@ -80,7 +83,34 @@ def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkey
     # the libraries sit beside the cache entry, under its key
     (entry,) = [f for f in tmp_path.glob("*.pkl") if f.stem == cc._cache_key]
     libs = sorted(f.name for f in tmp_path.glob(f"{entry.stem}-dae*.so"))
-    assert f"{entry.stem}-dae1.so" in libs and len(libs) >= 2
+    assert any(n.startswith(f"{entry.stem}-dae1-") for n in libs) and len(libs) >= 2
+
+
+@needs_cc
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_damaged_library_is_rebuilt_not_loaded(tmp_path, damage):
+    # loading a truncated shared library crashes the process (SIGBUS): the run is in a
+    # child process, and the library's name carries its checksum
+    env = dict(os.environ, FCHV_DAE_CACHE=str(tmp_path), PYTHONPATH=str(REPO))
+    code = ("import numpy as np; from fchv_dae.core import SolverOptions, compile_model; "
+            "from tests.core.conftest import hysteresis_circuit; "
+            "m = compile_model(hysteresis_circuit(), SolverOptions(jit=True)); "
+            "print(m.simulate(np.linspace(0, 1, 101)).attrs['n_events'], "
+            "m._integrator(1).f.class_name())")
+
+    def run():
+        return subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO,
+                              capture_output=True, text=True, timeout=300)
+
+    first = run()
+    assert first.returncode == 0 and first.stdout.split() == ["9", "External"], first.stderr
+    for lib in tmp_path.glob("*-dae*.so"):
+        data = lib.read_bytes()
+        lib.write_bytes(b"garbage" if damage == "garbage" else data[:5000])
+    again = run()
+    assert again.returncode == 0, again.stderr  # (-7 = SIGBUS before the checksum)
+    assert again.stdout.split() == ["9", "External"]
+    assert len(list(tmp_path.glob("*-dae1-*.so"))) == 1  # the damaged one replaced
 
 
 @needs_cc
