@@ -22,6 +22,7 @@ the compiler returns.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -76,28 +77,33 @@ def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | N
     if cc is None:
         return None
     f = build()
+    try:
+        return _compile(f, cc, folder, tag)
+    except (OSError, RuntimeError) as exc:  # no writable temporary folder, ...
+        solver_logger.debug("compiling %s failed (%s); the CasADi virtual machine runs it",
+                            f.name(), exc)
+        return None
+
+
+def _compile(f: ca.Function, cc: str, folder: Path | None, tag: str) -> ca.Function | None:
     with tempfile.TemporaryDirectory(prefix="fchv-dae-cc-") as tmp:
         src = f"{f.name()}.c"
         gen = ca.CodeGenerator(src, {"with_header": False})
         gen.add(f)
         gen.generate(tmp + os.sep)
         out = Path(tmp) / f"{tag}.so"
-        try:
-            run = subprocess.run([cc, *FLAGS, src, "-o", out.name, "-lm"], cwd=tmp,
-                                 capture_output=True, text=True, check=False)
-        except OSError as exc:
-            run, err = None, str(exc)
+        run = subprocess.run([cc, *FLAGS, src, "-o", out.name, "-lm"], cwd=tmp,
+                             capture_output=True, text=True, check=False)
         interrupts.check()  # a signal during the compile stops the run here
-        if run is None or run.returncode != 0:
-            if run is not None:  # the compiler's first error line
-                lines = run.stderr.splitlines()
-                err = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "")
+        if run.returncode != 0:
+            lines = run.stderr.splitlines()  # the compiler's first error line
+            err = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "")
             solver_logger.debug("compiling %s with %s failed (%s); the CasADi virtual "
                                 "machine runs it", f.name(), cc, err)
             return None
         if folder is not None:
+            part = folder / f"{tag}.so.{os.getpid()}.part"
             try:
-                part = folder / f"{tag}.so.{os.getpid()}.part"
                 folder.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(out, part)
                 lib = folder / f"{tag}-{_digest(part)}.so"
@@ -105,5 +111,6 @@ def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | N
                 out = lib
             except OSError as exc:  # a cache that cannot be written: load from tmp
                 solver_logger.debug("compiled library not kept (%s)", exc)
-                part.unlink(missing_ok=True)
+                with contextlib.suppress(OSError):  # (the folder may be a file)
+                    part.unlink(missing_ok=True)
         return ca.external(f.name(), str(out))

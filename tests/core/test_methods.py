@@ -176,3 +176,16 @@ def test_a_cached_unit_string_spares_pint_in_a_new_process(tmp_path):
                      for _ in range(2))
     assert (first, second) == ("True", "False")
     assert list(tmp_path.glob("units-*.txt"))
+
+
+@needs_cc
+def test_a_cache_path_that_is_a_file_still_compiles(tmp_path, monkeypatch):
+    # FCHV_DAE_CACHE naming a file: nothing can be kept, the run is compiled all the same
+    blocker = tmp_path / "cache"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(blocker))
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
+    ds = m.simulate(np.linspace(0, 1, 101))
+    assert m._integrator(1).f.class_name() == "External"
+    assert blocker.read_text() == "not a folder"
+    np.testing.assert_allclose(ds["event_time"].values, _hyst_event_times(), atol=1e-8)
