@@ -1,13 +1,13 @@
 """One executor path: every evaluation goes through a :class:`concurrent.futures.Executor`.
 
 ``workers == 1``: in process (futures run on submit); ``workers > 1``: a process pool whose
-workers die with their parent (Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when
-the parent changes: a ``kill -9`` leaves no worker holding memory or the parent's
-stdout/stderr); Dask: ``Client(scheduler).get_executor()``. Evaluation errors become
-``failed`` records in the worker; anything else a future raises (dead worker, lost
-scheduler) is a :class:`StudyError`, as is no evaluation finishing for ``timeout`` s
-(default 300 s: ~100 NEDC runs, 10x the longest cycle; with every Dask worker gone, tasks
-would wait forever). Finished runs are archived and the same command resumes.
+workers die with their parent (Linux ``PR_SET_PDEATHSIG`` plus a thread that exits when the
+parent changes: a ``kill -9`` leaves no worker holding memory or the parent's
+stdout/stderr); Dask (the ``dask`` extra): ``Client(scheduler).get_executor()``. Evaluation
+errors become ``failed`` records in the worker; anything else a future raises (dead worker,
+lost scheduler) is a :class:`StudyError`, as is no evaluation finishing for ``timeout`` s
+(default 300 s: ~100 NEDC runs; with every Dask worker gone, tasks would wait forever).
+Finished runs are archived and the same command resumes.
 """
 
 from __future__ import annotations
@@ -87,10 +87,12 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
              ) -> Iterator[Executor]:
     """The executor for ``workers`` local processes, a Dask scheduler or client."""
     if client is not None or scheduler:
-        from distributed import Client
-
         try:
+            from distributed import Client
             own = None if client is not None else Client(scheduler, timeout="30s")
+        except ImportError:
+            raise StudyError("--scheduler needs Dask, which is not installed: pip install "
+                             "'fchv-dae[dask]'") from None
         except (OSError, TimeoutError) as exc:
             raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         try:

@@ -106,8 +106,7 @@ def _write(ds: xr.Dataset, path: Path, fsync: bool) -> None:
 
     ds = cf_complete(ds.copy(deep=False))  # CF history, date_created, long_name everywhere
     enc = {v: {"fletcher32": True} for v in ds.data_vars}
-    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc),
-                 fsync=fsync)
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc), fsync=fsync)
 
 
 class Store:

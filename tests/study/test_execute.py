@@ -41,3 +41,14 @@ def test_lost_scheduler_is_a_clear_error_and_the_archive_resumes(tmp_path, monke
     monkeypatch.delenv("FCHV_FAKE_DELAY")
     ds = run_study(study, tmp_path / "a.nc", evaluate=fakes.bowl)
     assert n >= 1 and len(set(ds["key"].values)) == ds.sizes["eval"] == 21
+
+
+def test_scheduler_without_dask_installed_names_the_extra(tmp_path, monkeypatch):
+    # Dask is an optional extra (fchv-dae[dask]); without it --scheduler is a one-line
+    # StudyError naming the install, not an ImportError traceback
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(StudyError, match=r"--scheduler needs Dask.*pip install 'fchv-dae\[dask\]'"):
+        run_study(Study.from_toml(tiny(tmp_path)), tmp_path / "a.nc",
+                  scheduler="tcp://127.0.0.1:1", evaluate=fakes.bowl)
