@@ -384,7 +384,8 @@ def build_parser():
                     "with .nc, in the current folder, which must exist) or figure path (plot; "
                     "default: the archive's path with .png)")
     st.add_argument("--workers", type=int, default=1, help="local worker processes (run)")
-    st.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (run)")
+    st.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (run; "
+                    "needs the dask extra)")
     st.add_argument("--timeout", type=float, default=300.0,
                     help="seconds without any finished run before the workers or scheduler "
                     "count as lost and the run stops, resumable (run; default 300)")
