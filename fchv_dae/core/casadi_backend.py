@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import asdict, dataclass
 
 import casadi as ca
@@ -136,11 +137,14 @@ class _Buffered:
     which was ~20 % of a UDDS run (~7,000 calls). Here the arguments are copied into
     preallocated arrays and the results copied out of others (every argument and
     result dense, column-major). When the evaluation fails, the Function is called
-    the usual way on the same arguments so that CasADi's own error is raised.
+    the usual way on the same arguments so that CasADi's own error is raised. A lock
+    makes the buffer safe for threads that share a model (a threaded Dask worker:
+    without it the process aborted).
     """
 
     def __init__(self, f: ca.Function):
         self.f = f
+        self._lock = threading.Lock()
         self._buf, self._eval = f.buffer()
         self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
@@ -153,13 +157,16 @@ class _Buffered:
 
     def __call__(self, *args) -> list[np.ndarray]:
         """Results (copies) for the first ``len(args)`` arguments (the others zero)."""
-        for a, v in zip(self._args, args):  # noqa: B905 - fewer args: the rest stay zero
-            a[:] = v
-        self._eval()
-        if self._buf.ret():
-            self.f(*[a.copy() for a in self._args])  # raises CasADi's error message
+        with self._lock:  # one buffer: threads sharing a model take turns (else: abort)
+            for a, v in zip(self._args, args):  # noqa: B905 - fewer args: the rest stay zero
+                a[:] = v
+            self._eval()
+            failed = self._buf.ret()
+            out = [a.copy() for a in (self._args if failed else self._res)]
+        if failed:
+            self.f(*out)  # raises CasADi's error message
             raise RuntimeError(f"evaluation of {self.f.name()} failed")
-        return [r.copy() for r in self._res]
+        return out
 
 
 class CompiledModel:
