@@ -67,10 +67,10 @@ class SolverOptions:
         iteration). A one-step method starts every segment at full order, so the
         restarts at events and table kinks cost nothing extra. ``"idas"``: SUNDIALS'
         variable-order BDF, restarted at order 1 with a small step after each
-        event. On the paper vehicle (NEDC, UDDS at the vehicle tolerances) the
-        Rosenbrock method takes 3-5x fewer steps, is 8-20x more accurate per segment
-        and closes the energy balance to 1e-9 instead of 6e-7
-        (``benchmarks/bench_simulation.py``).
+        event. On the paper vehicle at the vehicle tolerances the Rosenbrock method
+        takes 3x fewer steps (NEDC 8,200 against ~27,000), is 8-20x more accurate
+        per segment and closes the energy balance to 2e-11 instead of 5e-7 (NEDC)
+        and 1e-6 (UDDS) (``benchmarks/bench_simulation.py``).
     abstol, reltol : local error tolerances (a state with a declared ``nominal``
         gets the absolute tolerance ``max(abstol, reltol * nominal)``: IDAS's
         per-component tolerance, or a scaling of that state for the Rosenbrock
@@ -170,7 +170,7 @@ class _Buffered:
 
 
 class CompiledModel:
-    """A flat DAE compiled into CasADi functions and an IDAS integrator.
+    """A flat DAE compiled into CasADi functions and integrators (``options.method``).
 
     Parameters are inputs of the compiled functions: changing them (the
     ``params`` argument of :meth:`simulate`) needs no recompilation.
@@ -345,7 +345,7 @@ class CompiledModel:
     def _make_solvers(self) -> None:
         """The integrators and the Newton solvers (CasADi plugins: rebuilt, not
         stored, by the disk cache; KINSOL cannot be deserialised)."""
-        self._integrators: dict[int, ca.Function] = {}  # by number of output points
+        self._integrators: dict[int, _Buffered] = {}  # by number of output points
         # IDACalcIC can fail its line search on an already consistent point; the
         # initial values handed to IDAS are always consistent (Newton solve after
         # each event, IDAS's own end values otherwise), so a second integrator that
