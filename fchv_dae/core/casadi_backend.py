@@ -291,9 +291,9 @@ class CompiledModel:
         self.event_has_cond = np.array([e.condition is not None for e in ev], dtype=bool)
         self.guard_fun = ca.Function("guards", args, [ca.densify(ca.vertcat(
             *[tr(e.guard) for e in ev])) if ev else ca.SX(0, 1)])
-        # guards and their enabling conditions in one call on one packed vector:
-        # CasADi's per-argument conversion of numpy arrays dominates the cost of
-        # such small functions (about 80 us for seven arguments, 25 us for one)
+        # guards and their enabling conditions in one call on one packed vector (one
+        # buffer argument to fill instead of seven; through CasADi's usual call the
+        # per-argument conversion was 80 us for seven arguments, 25 us for one)
         w = ca.vertcat(*args)
         self._n_guards = len(ev)
         self.cond_fun = ca.Function("conditions", [d, p], [ca.vertcat(
@@ -592,13 +592,13 @@ class CompiledModel:
         and inside ``(tc, b]`` (at most ``options.chunk``; the largest of
         :data:`GRID_SIZES` that fits, 0 for none), and their spacing."""
         o = self.options
-        if j + 1 >= len(tout) or tout[j + 1] > b:  # (cheap exit: not two output times)
+        eps = 1e-12 * max(1.0, abs(b))
+        if j + 1 >= len(tout) or tout[j + 1] > b + eps:  # (cheap exit: not two output times)
             return 0, 0.0
         ahead = tout[j:j + o.chunk]
         dt = ahead[0] - tc
         if not 0 < dt <= o.max_segment:
             return 0, 0.0
-        eps = 1e-12 * max(1.0, abs(b))
         ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
                                    <= eps)
         k = len(ok) if ok.all() else int(np.argmin(ok))
