@@ -13,7 +13,6 @@ import json
 import warnings
 
 import numpy as np
-import sympy as sp
 import xarray as xr
 
 from . import __version__
@@ -43,7 +42,7 @@ def check_params(model, params: dict | None, system=None
     out = {resolve_path(k): v for k, v in (params or {}).items()}
     hint = getattr(system, "path_hint", None)  # the vehicle may explain a path it lacks
     for k in out:
-        text = hint(k) if hint is not None and k not in model.flat.info else None
+        text = hint(k) if hint is not None and k not in model.info else None
         if text:
             raise ParameterError(text)
     merged = model.parameter_values(out)  # names, numbers, bounds (derived ones too)
@@ -84,10 +83,10 @@ def _cycle_inputs(model, cycle) -> dict:
     tables = {"speed_ref": (cycle.time, cycle.speed), "grade": (cycle.time, cycle.grade)}
     out = {}
     for name in model.u_names:
-        role = model.flat.info[name].role
+        role = model.info[name].role
         if role in tables:
             out[name] = tables[role]
-    if "speed_ref" not in {model.flat.info[n].role for n in out}:
+    if "speed_ref" not in {model.info[n].role for n in out}:
         raise ParameterError("the vehicle has no input declared with role 'speed_ref' "
                              "(the drive schedule); declare one on the driver")
     return out
@@ -140,7 +139,7 @@ def _metric_variables(model) -> set[str]:
     headline metrics are the same with or without it)."""
     from .metrics import ROLES_READ
 
-    return {n for n, vi in model.flat.info.items()
+    return {n for n, vi in model.info.items()
             if vi.role in ROLES_READ or vi.energy or vi.metric}
 
 
@@ -156,7 +155,7 @@ def resolve_variables(model, variables) -> list[str] | None:
     names = output_names(model)
     by_role: dict[str, list[str]] = {}
     for n in names:
-        role = model.flat.info[n].role
+        role = model.info[n].role
         if role:
             by_role.setdefault(role, []).append(n)
     keep = set()
@@ -179,10 +178,10 @@ def resolve_variables(model, variables) -> list[str] | None:
 
 def _initial_speed(model, values: dict) -> float:
     """Start value of the state declared with role 'speed' (0 if there is none)."""
-    for n in model.x_names:
-        if model.flat.info[n].role == "speed":
-            e = sp.sympify(model.flat.start[n])
-            return float(e.xreplace({sym: values[sym.name] for sym in e.free_symbols}))
+    for k, n in enumerate(model.x_names):
+        if model.info[n].role == "speed":
+            x0 = model.start_fun([values[q] for q in model.p_names])
+            return float(np.asarray(x0).ravel()[k])
     return 0.0
 
 

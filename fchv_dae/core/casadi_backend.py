@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import threading
 from dataclasses import asdict, dataclass
 
@@ -177,21 +178,32 @@ class CompiledModel:
     """
 
     def __init__(self, flat: FlatSystem, options: SolverOptions | None = None):
-        self.flat = flat
+        self._flat = flat
         self.options = options or SolverOptions()
         fs = flat
+        # what a simulation reads of the flat model, held apart from its sympy
+        # equations (see :attr:`flat`)
+        self.name = fs.name
+        self.info = fs.info
+        self.parameters = fs.parameters
+        self.discretes = fs.discretes
+        self.inputs = fs.inputs
+        self.n_algebraics = len(fs.algebraics)
+        from .results import alias_units
+
+        self.alias_units = alias_units(fs)
         self.x_names = list(fs.states)
         self.p_names = list(fs.parameters)
         self.d_names = list(fs.discretes)
         self.u_names = list(fs.inputs)
         from .structure import causalize
 
-        self.steps = causalize(fs)
+        steps = causalize(fs)
         # unknowns left for IDAS: those of implicit blocks (possibly some der(x))
-        self.z_names = [n for st_ in self.steps if st_[0] == "implicit" for n in st_[1]]
+        self.z_names = [n for st_ in steps if st_[0] == "implicit" for n in st_[1]]
         ns, nz, npar, nd, nu = (len(self.x_names), len(self.z_names), len(self.p_names),
                                 len(self.d_names), len(self.u_names))
-        self.n_explicit = sum(1 for st_ in self.steps if st_[0] == "explicit")
+        self.n_explicit = sum(1 for st_ in steps if st_[0] == "explicit")
         x = ca.SX.sym("x", ns)
         z = ca.SX.sym("z", nz)
         p = ca.SX.sym("p", npar)
@@ -214,7 +226,7 @@ class CompiledModel:
             env[sp.Symbol(n)] = z[k]
         tr = SympyToCasadi(env)
         alg = []
-        for st_ in self.steps:
+        for st_ in steps:
             if st_[0] == "explicit":
                 env[sp.Symbol(st_[1])] = tr(st_[2])
             else:
@@ -396,9 +408,22 @@ class CompiledModel:
                 return C
         return build()
 
+    @property
+    def flat(self) -> FlatSystem:
+        """The flat model compiled (its sympy equations are unpickled on first use
+        after a load from the disk cache: 0.2-0.3 s a simulation does not need)."""
+        flat = self.__dict__.get("_flat")
+        if flat is None:
+            flat = self._flat = pickle.loads(self._flat_pickle)
+        return flat
+
     def __getstate__(self) -> dict:
         # pickled inside casadi.global_pickle_context() (the DAE is SX): see model_cache
-        return {k: v for k, v in self.__dict__.items() if k not in self._PLUGINS}
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in self._PLUGINS and k != "_flat"}
+        if "_flat_pickle" not in state:
+            state["_flat_pickle"] = pickle.dumps(self._flat, protocol=4)
+        return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
@@ -411,17 +436,17 @@ class CompiledModel:
         Raises ParameterError for an unknown name (with close matches), a value
         that is not a finite number, or (``check_bounds``) one outside its bounds.
         """
-        vals = dict(self.flat.parameters)
+        vals = dict(self.parameters)
         for k, v in (params or {}).items():
-            if k in self.flat.derived:
+            if k in self.derived_names:
                 expr = self.flat.derived[k]
                 src = ", ".join(sorted(s.name for s in
                                        self.flat.derived_resolved[k].free_symbols))
                 raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
                                      f"set {src} instead")
-            if k in self.flat.info and self.flat.info[k].constant:
+            if k in self.info and self.info[k].constant:
                 raise ParameterError(f"{k!r} is a physical constant "
-                                     f"({self.flat.info[k].description}), not a parameter; "
+                                     f"({self.info[k].description}), not a parameter; "
                                      "it cannot be set")
             if k not in vals:
                 import difflib
@@ -453,14 +478,14 @@ class CompiledModel:
         """ParameterError for the first value outside its parameter's bounds (or not an
         integer where the parameter is declared ``integer=True``)."""
         for k, fv in values.items():
-            info = self.flat.info[k]
+            info = self.info[k]
             if info.integer and fv != round(fv):
                 raise ParameterError(f"parameter {k!r} = {fv} must be a whole number "
                                      f"({info.description})")
             lo, hi = info.bounds
             if (lo is not None and fv < lo) or (hi is not None and fv > hi):
                 how = (f" (derived: {k} = {sp.sstr(self.flat.derived[k])})"
-                       if k in self.flat.derived else "")
+                       if k in self.derived_names else "")
                 hint = (" (a fraction: 70 % is 0.7)" if (lo, hi) == (0.0, 1.0)
                         and 1 < fv <= 100 else "")
                 raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
@@ -475,7 +500,7 @@ class CompiledModel:
         tabs = []
         given = dict(inputs or {})
         for n in self.u_names:
-            tab = given.pop(n, None) or self.flat.inputs.get(n)
+            tab = given.pop(n, None) or self.inputs.get(n)
             if tab is None:
                 raise ParameterError(f"input {n!r} has no time table; pass "
                                      f"inputs={{'{n}': (t, y)}}")
@@ -520,7 +545,7 @@ class CompiledModel:
     def _mode(self, d) -> dict:
         out = {}
         for n, v in zip(self.d_names, d, strict=True):
-            labels = self.flat.info[n].labels
+            labels = self.info[n].labels
             out[n] = labels.get(int(round(v)), v) if labels else float(v)
         return out
 
@@ -662,7 +687,7 @@ class CompiledModel:
                   else np.zeros((len(edges) - 1, 0)) for e in (edges[:-1], edges[1:]))
         DU = (UB - UA) / np.diff(edges)[:, None]
 
-        d = np.array([self.flat.discretes[n] for n in self.d_names], dtype=float)
+        d = np.array([self.discretes[n] for n in self.d_names], dtype=float)
         x = np.array(self.start_fun(p)).ravel()
         u, du = UA[0], DU[0]
         self._check_start(x, p, d, u, du, t0, params)
@@ -959,7 +984,7 @@ class CompiledModel:
 
     def _primary(self):
         for k, n in enumerate(self.d_names):
-            if self.flat.info[n].labels:
+            if self.info[n].labels:
                 return k
         return 0 if self.d_names else None
 
@@ -969,7 +994,7 @@ class CompiledModel:
         def lab(v):
             if k is None:
                 return ""
-            labels = self.flat.info[self.d_names[k]].labels
+            labels = self.info[self.d_names[k]].labels
             return str(labels.get(int(round(v)), v)) if labels else f"{v:g}"
 
         changes = {n: (float(a), float(b)) for n, a, b in

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import xarray as xr
 
 from .. import __version__
@@ -132,10 +133,13 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     rows states, implicit unknowns, discretes, inputs, input slopes. Only the
     ``variables`` named are kept (default: all; names as in :func:`output_names`).
     """
-    flat = model.flat
+    info_of = model.info
     n = len(times)
     keep = None if variables is None else set(variables)
-    coords = {"time": ("time", np.asarray(times, dtype=float),
+    # the time coordinate handed over as a pandas index: given an array, xarray
+    # converts it through its duck-array checks, which import pint when it is
+    # installed (0.2-0.3 s of a fresh process's first run)
+    coords = {"time": ("time", pd.Index(np.asarray(times, dtype=float), name="time"),
                        {"units": "s", "long_name": "simulation time",
                         "standard_name": "time"})}
     data = {}
@@ -156,16 +160,16 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
         r = np.array(mapped[b - a](X[:, a:b], ZZ[:, a:b], p, D[:, a:b], U[:, a:b],
                                    DU[:, a:b], T[:, a:b]))
         out[:, a:b] = r[rows] if len(rows) < r.shape[0] else r
-    units_of = alias_units(flat)
+    units_of = model.alias_units
     for k, name in zip(range(len(rows)), (model.out_names[i] for i in rows), strict=True):
-        info = flat.info[name]
+        info = info_of[name]
         data[name] = ("time", out[k], {"units": units_of.get(name, _cf_units(info.unit)),
                                        "long_name": info.description or name,
                                        "kind": info.kind, **_meaning(info)})
     for k, name in enumerate(model.d_names):
         if keep is not None and name not in keep:
             continue
-        info = flat.info[name]
+        info = info_of[name]
         a = {"units": "1", "long_name": info.description or name, "kind": "discrete",
              **_meaning(info)}
         if info.labels:
@@ -176,7 +180,7 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     for k, name in enumerate(model.u_names):
         if keep is not None and name not in keep:
             continue
-        info = flat.info[name]
+        info = info_of[name]
         data[name] = ("time", U[k].copy(), {"units": _cf_units(info.unit),
                                             "long_name": info.description or name,
                                             "kind": "input", **_meaning(info)})
@@ -194,11 +198,11 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     ds = xr.Dataset(data, coords=coords)
     now = utc_now()
     ds.attrs.update({
-        "title": f"fchv-dae simulation of {flat.name}",
+        "title": f"fchv-dae simulation of {model.name}",
         "Conventions": "CF-1.8",
         "date_created": now,
         "history": f"{now} simulated by fchv-dae {__version__} (CasADi {options.method})",
-        "model": flat.name,
+        "model": model.name,
         "fchv_dae_version": __version__,
         "solver": f"CasADi {options.method} with located zero-crossing events",
         "solver_options": options.to_json(),
@@ -208,7 +212,7 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
         "n_states": len(model.x_names),
         # every algebraic unknown of the flattened DAE (after alias elimination);
         # most are computed explicitly, the rest IDAS solves for
-        "n_algebraics": len(flat.algebraics),
+        "n_algebraics": model.n_algebraics,
         "n_solver_algebraics": len(model.z_names),
     })
     ds.attrs.update(attrs)

@@ -36,6 +36,26 @@ def test_second_compile_loads_and_gives_identical_results(cache, monkeypatch):
     assert ds.attrs["n_events"] == ref.attrs["n_events"] > 0
 
 
+def test_a_loaded_model_simulates_without_unpickling_its_equations(cache, monkeypatch):
+    # the flat model's sympy equations (0.2-0.3 s to unpickle for the paper vehicle)
+    # are read only when asked for; a simulation reads none of them
+    from fchv_dae.core.flatten import FlatSystem
+
+    t = np.linspace(0, 1, 101)
+    ref = compile_model(hysteresis_circuit()).simulate(t)
+    loaded = []
+    monkeypatch.setattr(FlatSystem, "__setstate__",
+                        lambda self, state: (loaded.append(1), self.__dict__.update(state)),
+                        raising=False)
+    m = compile_model(hysteresis_circuit())
+    ds = m.simulate(t, params={"c.C": 2e-3})  # a parameter set: names, bounds read
+    assert loaded == []
+    np.testing.assert_array_equal(m.simulate(t)["c.v"].values, ref["c.v"].values)
+    assert ds.attrs["model"] == ref.attrs["model"]
+    assert len(m.flat.equations) > 0 and loaded == [1]  # on demand, once
+    assert m.flat is m.flat and loaded == [1]
+
+
 def test_other_values_or_options_miss(cache, monkeypatch):
     compile_model(rc_circuit(R=100.0))
     compile_model(rc_circuit(R=200.0))  # another parameter value: another model
