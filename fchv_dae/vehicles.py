@@ -159,7 +159,6 @@ def paper_fchv(n_cells: int = 117, controller="hcu", tyres: str = "slip") -> FCH
         gnd_bus=Ground(),
     )
     v.add(cname, ctrl)
-    ctrl.check_contract()
     c = v.connect
     # electrical: two low-side circuits and the 500 V bus
     c(v.stack.p, v.fc_conv.lp)

@@ -69,8 +69,10 @@ DS_REACTION = -44.43  # J/(mol K), entropy term of the generic model
 
 def _nernst(T, p_h2, p_o2, p_h2o, z, F, R, e0=E0_CELL, t0=T0_CELL, ds=DS_REACTION):
     """Nernst voltage per cell [V] (numbers or sympy expressions)."""
+    numbers = all(isinstance(a, int | float) for a in (T, p_h2, p_o2, p_h2o, z, F, R))
+    log, sqrt = (math.log, math.sqrt) if numbers else (sp.log, sp.sqrt)
     return (e0 + (T - t0) * (ds / (z * F))
-            + R * T / (z * F) * sp.log(p_h2 * sp.sqrt(p_o2) / p_h2o))
+            + R * T / (z * F) * log(p_h2 * sqrt(p_o2) / p_h2o))
 
 
 def datasheet_extraction(v0, v1, i_nom, v_nom, i_max, v_max):

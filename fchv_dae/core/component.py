@@ -168,6 +168,12 @@ class Component:
         """The component's own equations (sympy ``Eq``), children excluded."""
         return []
 
+    def check_equations(self, equations: list) -> None:
+        """Called by the flattening with this component's ``equations()``: a
+        component that can tell what is wrong with them in its own terms (a
+        controller lacking an equation it must give) raises a ModelError here,
+        before the structural check of the whole model. Default: nothing."""
+
     def assertions(self) -> list[tuple]:
         """Validity conditions across this component's parameters, Modelica's
         ``assert``: a list of ``(condition, message)`` with ``condition`` a sympy

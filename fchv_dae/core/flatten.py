@@ -363,7 +363,9 @@ def collect(system: Component) -> Collected:
         for con in comp.connectors().values():
             out.connectors[con.path] = con
             _declare_connector(out, comp, con)
-        out.equations += [_equation(comp, eq, system.name) for eq in comp.equations()]
+        eqs = comp.equations()
+        comp.check_equations(eqs)
+        out.equations += [_equation(comp, eq, system.name) for eq in eqs]
         for ev in comp.events():
             (out.events if isinstance(ev, When) else out.assigns).append(ev)
     return out

@@ -19,8 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from ..errors import (
     HigherIndexError,
@@ -89,6 +87,9 @@ def _matching(incidence: list[list[int]], n_unknowns: int) -> np.ndarray:
     n_eq = len(incidence)
     if n_eq == 0 or n_unknowns == 0:
         return -np.ones(n_eq, dtype=int)
+    from scipy.sparse import csr_matrix  # (imported here: a cached model needs no
+    from scipy.sparse.csgraph import maximum_bipartite_matching  # analysis, 0.2-0.4 s)
+
     rows = [i for i, cols in enumerate(incidence) for _ in cols]
     cols = [c for cs in incidence for c in cs]
     g = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_eq, n_unknowns))
@@ -136,6 +137,9 @@ def _blt(incidence, match_eq) -> list[list[int]]:
             if j != i:
                 rows.append(i)
                 cols.append(j)  # equation i needs the variable solved by j
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
     g = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     ncomp, labels = connected_components(g, directed=True, connection="strong")
     comps: dict[int, list[int]] = {}

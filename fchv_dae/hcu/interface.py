@@ -283,16 +283,17 @@ class EnergyController(Component):
         "p_fc_want": "the stack power it asks for", "p_dc_max": "the DC-link power limit",
         "motor_enable": "the motor enable (0/1)"}
 
-    def check_contract(self) -> None:
+    def check_equations(self, equations: list) -> None:
         """A :class:`~fchv_dae.errors.ModelError` in one line if the subclass's
         ``equations()`` (beyond the interface's) leave out a variable of
         :attr:`REQUIRED`, instead of the flattened model's under-determined system
         naming the motor's copy of it (a variable used but not solved for there is
-        still left to that structural check)."""
+        still left to that structural check). Run by the flattening, so a model
+        loaded from the disk cache does not build the equations for it."""
         from ..errors import ModelError
 
         base = set(EnergyController.equations(self))
-        used = set().union(*(e.free_symbols for e in self.equations() if e not in base))
+        used = set().union(*(e.free_symbols for e in equations if e not in base))
         missing = [n for n in self.REQUIRED if getattr(self, n) not in used]
         if missing:
             raise ModelError(f"controller {type(self).__name__}: its equations() give no "

@@ -171,14 +171,19 @@ class _NoDCLimit(Thermostat):
 
 
 def test_a_controller_missing_an_output_equation_is_one_line_naming_it():
+    from fchv_dae.core.flatten import flatten
     from fchv_dae.errors import ModelError
 
-    with pytest.raises(ModelError) as exc:
-        fd.vehicles.paper_fchv(controller=_NoDCLimit())
-    text = str(exc.value)
-    assert "\n" not in text and "_NoDCLimit" in text and "p_dc_max (the DC-link" in text
-    assert "tau_ref" not in text  # only the missing one is named
-    fd.vehicles.paper_fchv(controller=Thermostat())  # the complete one passes the check
+    # checked when the model is flattened (a model served from the disk cache was
+    # checked when it was built), before the structural check of the whole model
+    veh = fd.vehicles.paper_fchv(controller=_NoDCLimit())
+    for build in (lambda: flatten(veh), lambda: fd.simulate(veh, "ECE15")):
+        with pytest.raises(ModelError) as exc:
+            build()
+        text = str(exc.value)
+        assert "\n" not in text and "_NoDCLimit" in text and "p_dc_max (the DC-link" in text
+        assert "tau_ref" not in text  # only the missing one is named
+    flatten(fd.vehicles.paper_fchv(controller=Thermostat()))  # the complete one passes
 
 
 def test_a_parameter_of_another_controller_says_which_to_select(hcu_veh):
