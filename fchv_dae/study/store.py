@@ -8,8 +8,12 @@ runs alike): ``key`` (``"<cycle>@<point>"``), ``status`` (``ok``; ``failed``: it
 in g). Kinds add results over their own dimensions (``rounds``, ``term``). Every numeric
 variable has CF ``units``; the study file is the ``study_toml`` attribute.
 
-Writes: each finished evaluation is one small file in ``<archive>.parts/`` (O(1) per
-evaluation, atomic rename); :meth:`Store.consolidate` merges them into the archive
+Writes: each finished evaluation is one small JSON file in ``<archive>.parts/`` (O(1) per
+evaluation, atomic rename; the record as it is, floats written exactly: a journal only
+this module reads, so JSON rather than a one-row netCDF file, which took 96 ms per
+evaluation to write against 0.3 ms, 6 s of the parent's CPU in a 63-run study on two
+cores shared with its workers; ``.nc`` parts an older version left are still read);
+:meth:`Store.consolidate` merges them into the archive
 (written to a temporary file, fsynced, renamed) at checkpoints and at the end, then
 deletes them, so a kill at any moment loses at most the runs in flight and duplicates
 none. Every variable carries an HDF5 ``fletcher32`` checksum: a damaged archive is a
@@ -20,6 +24,7 @@ keeps a second writer out; stale temporaries of killed writers are removed on op
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import shutil
 from datetime import UTC, datetime
@@ -56,6 +61,27 @@ def _read(path: Path) -> xr.Dataset:
         raise StudyError(f"{path}: cannot be read ({type(exc).__name__}: {exc}); it is damaged "
                          f"(checksum or format error): restore it, or delete it (study run "
                          f"--restart) to start over") from None
+
+
+def _plain(value: Any) -> Any:
+    """A numpy scalar in a record as the Python number it holds (for JSON)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} in a study record")
+
+
+def _read_part(path: Path) -> list[dict]:
+    """The records of one part file (JSON; ``.nc`` from an older version)."""
+    if path.suffix == ".nc":
+        return records_of(_read(path))
+    try:
+        rec = json.loads(path.read_text())
+        if not isinstance(rec, dict) or "key" not in rec:
+            raise ValueError("not an evaluation record")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise StudyError(f"{path}: cannot be read ({type(exc).__name__}: {exc}); it is damaged: "
+                         "delete it (its evaluation is run again)") from None
+    return [rec]
 
 
 def load(path: str | Path) -> xr.Dataset:
@@ -154,8 +180,9 @@ class Store:
             self.records = {r["key"]: r for r in records_of(old)}
             self.results = {k: old[k] for k in old.data_vars if "eval" not in old[k].dims}
             self.attrs = {k: v for k, v in old.attrs.items() if k not in (MARK, "Conventions")}
-        for part in sorted(self.parts.glob("*.nc")):
-            for r in records_of(_read(part)):
+        parts = [*self.parts.glob("*.json"), *self.parts.glob("*.nc")]  # (.nc: older)
+        for part in sorted(p for p in parts if not p.name.startswith(".")):
+            for r in _read_part(part):
                 if r["key"] not in self.records:
                     self.records[r["key"]] = r
                     self.dirty = True
@@ -176,7 +203,9 @@ class Store:
         """Record one finished evaluation (one small file; O(1))."""
         self.parts.mkdir(exist_ok=True)
         name = hashlib.sha1(rec["key"].encode()).hexdigest()[:20]
-        _write(to_dataset([rec], self.var_attrs), self.parts / f"{name}.nc", fsync=False)
+        text = json.dumps(rec, sort_keys=True, default=_plain)
+        atomic_write(self.parts / f"{name}.json", lambda tmp: Path(tmp).write_text(text),
+                     fsync=False)
         self.records[rec["key"]] = rec
         self.dirty = True
 

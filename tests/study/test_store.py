@@ -101,11 +101,58 @@ def test_parts_left_by_a_kill_are_consolidated_once(tmp_path):
                 "round": 0, "cycle": "ECE15", "elapsed_s": 0.1, "x": {},
                 "metrics": fakes.bowl({}, "ECE15", "", None)})
         st.consolidate = lambda: None   # as if killed here
-    assert len(list((tmp_path / "a.nc.parts").glob("*.nc"))) == 1
+    assert len(list((tmp_path / "a.nc.parts").glob("*.json"))) == 1
     ds = _run(tmp_path)
     assert list(ds["key"].values).count("ECE15@default") == 1
     assert not (tmp_path / "a.nc.parts").exists()
     assert "ok 21" in summary_text(ds)
+
+
+def _killed_after_one_part(tmp_path, rec):
+    study = Study.from_toml(tiny(tmp_path))
+    from fchv_dae.study.store import Store
+
+    table = study.check()
+    attrs = {v.path: {"units": table[v.path]["unit"]} for v in study.variables}
+    with Store(tmp_path / "a.nc", study.to_toml(), attrs) as st:
+        st.add(rec)
+        st.consolidate = lambda: None   # as if killed here
+    return study, attrs
+
+
+def test_a_part_holds_the_record_exactly_and_a_damaged_one_is_named(tmp_path):
+    from fchv_dae.study.store import Store
+
+    rec = {"key": "ECE15@default", "status": "ok", "message": "", "role": "baseline",
+           "round": 0, "cycle": "ECE15", "elapsed_s": 0.1, "x": {},
+           "metrics": {"h2_consumed_g": 0.1 + 0.2, "soc_final": np.float64(2 / 3)}}
+    study, attrs = _killed_after_one_part(tmp_path, rec)
+    with Store(tmp_path / "a.nc", study.to_toml(), attrs) as st:
+        got = st.records["ECE15@default"]["metrics"]
+        st.consolidate = lambda: None
+    assert got == {"h2_consumed_g": 0.1 + 0.2, "soc_final": 2 / 3}  # to the last bit
+    (part,) = (tmp_path / "a.nc.parts").glob("*.json")
+    part.write_text(part.read_text()[:40])   # damaged on disk (the write itself is atomic)
+    with pytest.raises(StudyError) as exc:
+        Store(tmp_path / "a.nc", study.to_toml(), attrs)
+    assert str(part) in str(exc.value) and "delete it" in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_netcdf_part_of_an_older_version_is_still_read(tmp_path):
+    from fchv_dae.study.store import Store, _write, to_dataset
+
+    rec = {"key": "ECE15@default", "status": "ok", "message": "", "role": "baseline",
+           "round": 0, "cycle": "ECE15", "elapsed_s": 0.1, "x": {},
+           "metrics": fakes.bowl({}, "ECE15", "", None)}
+    study, attrs = _killed_after_one_part(tmp_path, rec)
+    parts = tmp_path / "a.nc.parts"
+    for p in parts.glob("*.json"):
+        p.unlink()
+    _write(to_dataset([rec], attrs), parts / "0123.nc", fsync=False)  # the old format
+    with Store(tmp_path / "a.nc", study.to_toml(), attrs) as st:
+        assert st.records["ECE15@default"]["metrics"] == rec["metrics"]
+    assert not parts.exists()
 
 
 def _script(out, toml, workers):
@@ -127,7 +174,7 @@ def _start(tmp_path, workers=2, delay="0.3"):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     parts = tmp_path / "k.nc.parts"
     t0 = time.monotonic()
-    while len([p for p in parts.glob("*.nc") if not p.name.startswith(".")]) < 4:
+    while len([p for p in parts.glob("*.json") if not p.name.startswith(".")]) < 4:
         assert proc.poll() is None and time.monotonic() - t0 < 120, proc.communicate()
         time.sleep(0.05)
     return proc, toml
@@ -152,7 +199,7 @@ def test_kill_9_leaves_no_worker_and_resumes_with_no_lost_or_duplicate_run(tmp_p
     while any(_alive(p) for p in workers) and time.monotonic() - t0 < 10:
         time.sleep(0.1)
     assert not any(_alive(p) for p in workers)
-    done_before = len(list((tmp_path / "k.nc.parts").glob("*.nc")))
+    done_before = len(list((tmp_path / "k.nc.parts").glob("*.json")))
     ds = run_study(Study.from_toml(toml), tmp_path / "k.nc", evaluate=fakes.bowl)
     keys = list(ds["key"].values)
     assert len(keys) == len(set(keys)) == 16   # 14 points + baseline + confirmation
