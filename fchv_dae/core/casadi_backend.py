@@ -364,6 +364,7 @@ class CompiledModel:
         # skips IDACalcIC is the fallback.
         self._integrator_noic = None
         self._grid_guards: dict[int, _Buffered] = {}
+        self._out_maps: dict[int, _Buffered] = {}
         self._gc = _Buffered(self._gc_fun)
         self._actions = [_Buffered(f) for f in self.action_funs]
         self._assign = _Buffered(self.assign_fun) if self.assign_fun is not None else None
@@ -378,7 +379,26 @@ class CompiledModel:
                                                "disable_internal_warnings": True})
 
     _PLUGINS = ("_integrators", "_integrator_noic", "_grid_guards", "_gc", "_actions",
-                "_assign", "_init_newton", "_init_kinsol")
+                "_assign", "_init_newton", "_init_kinsol", "_out_maps")
+
+    def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
+        """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
+        (at most ``n`` columns; ``p`` shared), through a buffered map of :attr:`out_fun`
+        over ``n`` points built once per ``n`` (a short block is padded with its last
+        column). Per NEDC run 6 ms, where building the map in every run and turning its
+        CasADi matrices into numpy arrays took 30 ms (same numbers, to the bit)."""
+        F = self._out_maps.get(n)
+        if F is None:
+            sx = [ca.SX.sym(f"a{i}", self.out_fun.sparsity_in(i))
+                  for i in range(self.out_fun.n_in())]
+            dense = ca.Function("outputs_dense", sx, [ca.densify(self.out_fun(*sx))])
+            # the parameters (input 2) are the same at every time: not repeated
+            F = self._out_maps[n] = _Buffered(dense.map("outputs_map", "serial", n, [2], []))
+        k = X.shape[1]
+        cols = np.minimum(np.arange(n), k - 1)  # padding: the last column again
+        args = [A[:, cols].ravel(order="F") for A in (X, ZZ)] + [p] + [
+            A[:, cols].ravel(order="F") for A in (D, U, DU, T)]
+        return F(*args)[0].reshape(n, -1).T[:, :k]
 
     def _integrator(self, k: int) -> _Buffered:
         """The integrator over scaled time [0, 1] returning ``k`` equally spaced points

@@ -151,14 +151,10 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     T = np.asarray(times, dtype=float).reshape(1, -1)
     rows = [k for k, name in enumerate(model.out_names) if keep is None or name in keep]
     out = np.empty((len(rows), n))
-    mapped = {}
     for a in range(0, n, OUTPUT_CHUNK):
         b = min(n, a + OUTPUT_CHUNK)
-        if b - a not in mapped:
-            # the parameters (input 2) are the same at every time: not repeated
-            mapped[b - a] = model.out_fun.map("outputs_map", "serial", b - a, [2], [])
-        r = np.array(mapped[b - a](X[:, a:b], ZZ[:, a:b], p, D[:, a:b], U[:, a:b],
-                                   DU[:, a:b], T[:, a:b]))
+        r = model.outputs_at(X[:, a:b], ZZ[:, a:b], p, D[:, a:b], U[:, a:b], DU[:, a:b],
+                             T[:, a:b], OUTPUT_CHUNK)
         out[:, a:b] = r[rows] if len(rows) < r.shape[0] else r
     units_of = model.alias_units
     for k, name in zip(range(len(rows)), (model.out_names[i] for i in rows), strict=True):
