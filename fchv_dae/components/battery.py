@@ -92,8 +92,9 @@ class Battery(Component):
                           bounds=(1e-3, 0.5))
     s_per_h = Constant(3600.0, "s/h", "seconds per hour")
 
+    # nominal: choice, 1 A h (15 % of the paper's 6.5 A h: SOC to 1.5e-7 per step)
     it = Variable(lambda c: (1 - c.soc0) * c.q_factor * c.Q_rated, "A*h",
-                  "extracted charge")
+                  "extracted charge", nominal=1.0)
     i = Variable(0.0, "A", "battery current (> 0 discharging)")
     v = Variable(210.0, "V", "terminal voltage V_batt", role="v_batt")
     e = Variable(210.0, "V", "no-load voltage E")

@@ -67,7 +67,8 @@ class Driver(Component):
     v_ff = Parameter(0.1, "m/s", "speed scale of the feed-forward rolling sign (choice)",
                      bounds=(1e-3, 10.0))
 
-    xi = Variable(0.0, "N", "integral action")
+    # nominal: choice, the order of the traction force (1500 kg at 0.7 m/s^2)
+    xi = Variable(0.0, "N", "integral action", nominal=1000.0)
     error = Variable(0.0, "m/s", "speed error v_ref - v")
     f_ff = Variable(0.0, "N", "feed-forward force")
     f_demand = Variable(0.0, "N", "force demand before saturation")

@@ -156,7 +156,9 @@ class FuelCellStack(Component):
 
     i = Variable(0.0, "A", "stack current delivered", role="i_fc")
     v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc")
-    v_act = Variable(0.0, "V", "activation voltage (first-order lag, Td/3)")
+    # nominal: choice, the order of the paper stack's activation voltage (N A ln(i/i0)
+    # = 17 V at the nominal current)
+    v_act = Variable(0.0, "V", "activation voltage (first-order lag, Td/3)", nominal=10.0)
     e_oc = Variable(65.0, "V", "open-circuit voltage E_oc")
     tafel = Variable(1.56, "V", "stack Tafel slope N*A")
     i0 = Variable(0.29, "A", "exchange current i0")

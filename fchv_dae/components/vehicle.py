@@ -71,7 +71,10 @@ class Wheel(Component):
     w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
                         bounds=(1e-3, 100.0))
 
-    w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
+    # nominal (the scale of its absolute tolerance, reltol * nominal): choice, 54 km/h
+    # at re = 0.3 m. With abstol 1e-8 rad/s the solver followed a standstill's
+    # creep down to 1e-10 rad/s (NEDC: 57 steps in each 16 s stop)
+    w = Variable(0.0, "rad/s", "wheel angular velocity Omega", nominal=50.0)
     v = Variable(0.0, "m/s", "vehicle speed at the hub")
     slip = Variable(0.0, "1", "longitudinal slip kappa = (re*Omega - Vx)/|Vx|")
     fx = Variable(0.0, "N", "tyre longitudinal force on the body")
@@ -130,7 +133,8 @@ class VehicleBody(Component):
                          bounds=(1, 24))
     v0 = Parameter(0.0, "m/s", "initial speed", bounds=(0.0, 100.0))
 
-    v = Variable("v0", "m/s", "longitudinal velocity Vx", role="speed")
+    # nominal: choice, 54 km/h (the order of the cycles' running speeds)
+    v = Variable("v0", "m/s", "longitudinal velocity Vx", role="speed", nominal=15.0)
     distance = Variable(0.0, "m", "distance travelled", role="distance")
     ke = Variable(0.0, "J", "translational kinetic energy m Vx^2/2", energy="stored")
     f_aero = Variable(0.0, "N", "aerodynamic drag magnitude 1/2 Cd rho A Vx|Vx|")
@@ -182,7 +186,7 @@ class RigidWheel(Component):
     w_brake = Parameter(0.5, "rad/s", "speed scale of the brake's tanh sign (choice)",
                         bounds=(1e-3, 100.0))
 
-    w = Variable(0.0, "rad/s", "wheel angular velocity Omega")
+    w = Variable(0.0, "rad/s", "wheel angular velocity Omega", nominal=50.0)  # (as above)
     v = Variable(0.0, "m/s", "vehicle speed at the hub")
     fx = Variable(0.0, "N", "tyre longitudinal force on the body")
     tau_brake = Variable(0.0, "N*m", "friction brake torque applied")

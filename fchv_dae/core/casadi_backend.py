@@ -69,9 +69,12 @@ class SolverOptions:
         restarts at events and table kinks cost nothing extra. ``"idas"``: SUNDIALS'
         variable-order BDF, restarted at order 1 with a small step after each
         event. On the paper vehicle at the vehicle tolerances the Rosenbrock method
-        takes 3x fewer steps (NEDC 8,200 against ~27,000), is 8-20x more accurate
-        per segment and closes the energy balance to 2e-11 instead of 5e-7 (NEDC)
-        and 1e-6 (UDDS) (``benchmarks/bench_simulation.py``).
+        took 3x fewer steps (NEDC 8,200 against ~27,000, both before the vehicle's
+        states declared nominal values; 4,400 now) and is 8-20x more accurate per
+        segment: it closes the energy balance to 8e-10 (NEDC) and 2e-9 (UDDS), IDAS
+        to 2.4e-6 and 7e-5 (5e-7 and 1e-6 when every state had the absolute
+        tolerance 1e-8: the driver's integral state, in N, then held IDAS's steps
+        small) (``benchmarks/bench_simulation.py``).
     abstol, reltol : local error tolerances (a state with a declared ``nominal``
         gets the absolute tolerance ``max(abstol, reltol * nominal)``: IDAS's
         per-component tolerance, or a scaling of that state for the Rosenbrock
