@@ -67,7 +67,9 @@ class Driver(Component):
     v_ff = Parameter(0.1, "m/s", "speed scale of the feed-forward rolling sign (choice)",
                      bounds=(1e-3, 10.0))
 
-    # nominal: choice, the order of the traction force (1500 kg at 0.7 m/s^2)
+    # nominal: choice, the order of its force (m_est = 711 kg at 1.4 m/s^2). With the
+    # global abstol, 1e-8 N, it was the state that held the steps shortest (NEDC
+    # 8,247 -> 6,545 steps with the other nominals, 4,424 with this one)
     xi = Variable(0.0, "N", "integral action", nominal=1000.0)
     error = Variable(0.0, "m/s", "speed error v_ref - v")
     f_ff = Variable(0.0, "N", "feed-forward force")
