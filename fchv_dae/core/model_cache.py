@@ -44,7 +44,7 @@ from pathlib import Path
 import casadi as ca
 
 #: Bumped when the layout of a cache entry changes.
-FORMAT = 1
+FORMAT = 2
 #: Entries kept in the folder (older ones are removed when a new one is written).
 KEEP = 32
 
