@@ -24,7 +24,9 @@ from .metrics import compute_metrics
 from .vehicles import resolve_path
 
 #: Solver settings for vehicles: 1e-6 relative keeps the energy balance closed
-#: to ~2e-7 on NEDC (the core's default 1e-10 is for analytic test circuits);
+#: to 8e-10 on NEDC and 2e-9 on UDDS (the core's default 1e-10 is for analytic
+#: test circuits; 3e-6 was 5 % faster, balance 8e-8 on UDDS; 1e-5 15 % faster,
+#: balance 1.0e-6 on UDDS, at the limit of issue #13's 1e-6);
 #: event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
 VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6, jit=True)
