@@ -345,7 +345,8 @@ class CompiledModel:
         self.out_names = self.x_names + list(fs.algebraics) + alias_names
         outs = [x] + [env[sp.Symbol(n)] for n in fs.algebraics] + [tr(fs.aliases[n])
                                                                    for n in alias_names]
-        self.out_fun = ca.Function("outputs", args, [ca.vertcat(*[ca.vec(o) for o in outs])])
+        self.out_fun = ca.Function("outputs", args, [ca.densify(ca.vertcat(
+            *[ca.vec(o) for o in outs]))])
         # derived parameters (bind()): values from the free parameters
         self.derived_names = list(fs.derived)
         resolved = [fs.derived_resolved[n] for n in self.derived_names]
@@ -391,12 +392,9 @@ class CompiledModel:
         column). Per NEDC run 6 ms, where building the map in every run and turning its
         CasADi matrices into numpy arrays took 30 ms (same numbers, to the bit)."""
         F = self._out_maps.get(n)
-        if F is None:
-            sx = [ca.SX.sym(f"a{i}", self.out_fun.sparsity_in(i))
-                  for i in range(self.out_fun.n_in())]
-            dense = ca.Function("outputs_dense", sx, [ca.densify(self.out_fun(*sx))])
-            # the parameters (input 2) are the same at every time: not repeated
-            F = self._out_maps[n] = _Buffered(dense.map("outputs_map", "serial", n, [2], []))
+        if F is None:  # the parameters (input 2) are the same at every time: not repeated
+            F = self._out_maps[n] = _Buffered(self.out_fun.map("outputs_map", "serial", n,
+                                                               [2], []))
         k = X.shape[1]
         cols = np.minimum(np.arange(n), k - 1)  # padding: the last column again
         args = [A[:, cols].ravel(order="F") for A in (X, ZZ)] + [p] + [
