@@ -22,7 +22,6 @@ the compiler returns.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import shutil
@@ -32,6 +31,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..files import atomic_write
 from ..log import solver_logger
 from . import interrupts
 
@@ -102,15 +102,11 @@ def _compile(f: ca.Function, cc: str, folder: Path | None, tag: str) -> ca.Funct
                                 "machine runs it", f.name(), cc, err)
             return None
         if folder is not None:
-            part = folder / f"{tag}.so.{os.getpid()}.part"
+            lib = folder / f"{tag}-{_digest(out)}.so"
             try:
                 folder.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(out, part)
-                lib = folder / f"{tag}-{_digest(part)}.so"
-                os.replace(part, lib)
+                atomic_write(lib, lambda part: shutil.copyfile(out, part))
                 out = lib
-            except OSError as exc:  # a cache that cannot be written: load from tmp
-                solver_logger.debug("compiled library not kept (%s)", exc)
-                with contextlib.suppress(OSError):  # (the folder may be a file)
-                    part.unlink(missing_ok=True)
+            except OSError as exc:  # a cache that cannot be written (or is a file):
+                solver_logger.debug("compiled library not kept (%s)", exc)  # load from tmp
         return ca.external(f.name(), str(out))
