@@ -16,7 +16,6 @@ accepted; a lost or unreadable file only costs the pint import again.
 from __future__ import annotations
 
 import atexit
-import os
 from importlib import metadata
 from pathlib import Path
 
@@ -65,11 +64,12 @@ def _save() -> None:
     path = _path()
     if path is None or not _new:
         return
+    from ..files import atomic_write
+
+    text = "\n".join(sorted(_load() | _new)) + "\n"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        part = path.with_name(f"{path.name}.{os.getpid()}.part")
-        part.write_text("\n".join(sorted(_load() | _new)) + "\n")
-        os.replace(part, path)
+        atomic_write(path, lambda tmp: Path(tmp).write_text(text))
     except OSError:  # a cache is an optimisation, never an error
         pass
 
