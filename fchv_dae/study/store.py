@@ -11,7 +11,7 @@ variable has CF ``units``; the study file is the ``study_toml`` attribute.
 Writes: each finished evaluation is one small JSON file in ``<archive>.parts/`` (O(1) per
 evaluation, atomic rename; the record as it is, floats written exactly: a journal only
 this module reads, so JSON rather than a one-row netCDF file, which took 96 ms per
-evaluation to write against 0.3 ms, 6 s of the parent's CPU in a 63-run study on two
+evaluation to write against 0.45 ms, 6 s of the parent's CPU in a 63-run study on two
 cores shared with its workers; ``.nc`` parts an older version left are still read);
 :meth:`Store.consolidate` merges them into the archive
 (written to a temporary file, fsynced, renamed) at checkpoints and at the end, then
