@@ -76,33 +76,11 @@ def count_steps(fd, veh, cyc):
 
     from fchv_dae.core.casadi_backend import cached_model
     from fchv_dae.simulation import VEHICLE_OPTIONS
+    from tests.core.conftest import counted_steps
 
     opts = dataclasses.replace(VEHICLE_OPTIONS, jit=False)
-    model = cached_model(veh, opts)
-    steps = {"calls": 0, "steps": 0}
-    build = model._integrator
-
-    def counted(k):
-        integrate = build(k)
-
-        def call(*a):  # the usual call: a buffer's evaluation keeps no statistics
-            import numpy as np
-
-            f = integrate.f
-            res = f(*a, *[np.zeros(f.nnz_in(i)) for i in range(len(a), f.n_in())])
-            out = [np.array(r).ravel(order="F") for r in res]
-            st = integrate.f.stats()
-            steps["calls"] += 1
-            steps["steps"] += st.get("nsteps", st.get("n_steps", 0))
-            return out
-
-        return call
-
-    model._integrator = counted
-    try:
+    with counted_steps(cached_model(veh, opts)) as steps:
         fd.simulate(veh, cyc, options=opts)
-    finally:
-        del model._integrator
     return steps
 
 

@@ -1,3 +1,6 @@
+import contextlib
+
+import numpy as np
 import pytest
 
 from fchv_dae.components.electrical import (
@@ -41,3 +44,33 @@ def rc():
 @pytest.fixture
 def hyst():
     return hysteresis_circuit()
+
+
+@contextlib.contextmanager
+def counted_steps(model):
+    """Within the block ``model``'s integrators are called the usual CasADi way (an
+    evaluation through a buffer keeps no statistics) and counted: yields a dict of
+    ``calls``, ``steps`` and ``rejected`` steps. For a model on the virtual machine
+    (``jit=False``: a compiled integrator keeps no statistics either; it takes the
+    same steps)."""
+    count = {"calls": 0, "steps": 0, "rejected": 0}
+    build = model._integrator
+
+    def counted(k):
+        f = build(k).f
+
+        def call(*a):
+            res = f(*a, *[np.zeros(f.nnz_in(i)) for i in range(len(a), f.n_in())])
+            st = f.stats()
+            count["calls"] += 1
+            count["steps"] += st.get("nsteps", st.get("n_steps", 0))  # (IDAS, Rosenbrock)
+            count["rejected"] += st.get("n_reject", 0)
+            return [np.array(r).ravel(order="F") for r in res]
+
+        return call
+
+    model._integrator = counted
+    try:
+        yield count
+    finally:
+        del model._integrator

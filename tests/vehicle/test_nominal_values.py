@@ -10,33 +10,18 @@ import fchv_dae as fd
 from fchv_dae.core.casadi_backend import CompiledModel
 from fchv_dae.core.flatten import flatten
 from fchv_dae.simulation import VEHICLE_OPTIONS
+from tests.core.conftest import counted_steps
 
 OPTS = dataclasses.replace(VEHICLE_OPTIONS, jit=False)  # the VM keeps step statistics
 
 
-def _run(veh, model, cycle, after):
-    """The run, and the integrator's steps (rejected ones included) after ``after`` s."""
-    steps = {"n": 0}
-    build = model._integrator
-
-    def counted(k):
-        f = build(k).f
-
-        def call(*a):
-            res = f(*a, *[np.zeros(f.nnz_in(i)) for i in range(len(a), f.n_in())])
-            st = f.stats()
-            if a[2][-2] >= after:  # (the call's start time t0: see CompiledModel._integrate)
-                steps["n"] += st["n_steps"] + st["n_reject"]
-            return [np.array(r).ravel(order="F") for r in res]
-
-        return call
-
-    model._integrator = counted
+def _run(veh, model, cycle):
+    """The run on ``model``, and its integrator steps (rejected ones included)."""
     veh._compiled_models = {OPTS: model}
-    with warnings.catch_warnings():
+    with counted_steps(model) as count, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = fd.simulate(veh, cycle, options=OPTS)
-    return ds, steps["n"]
+    return ds, count["steps"] + count["rejected"]
 
 
 def test_the_stops_no_longer_cost_steps_for_a_creep_of_1e_10_rad_s():
@@ -53,8 +38,8 @@ def test_the_stops_no_longer_cost_steps_for_a_creep_of_1e_10_rad_s():
     assert {"wheel_f.w", "body.v", "driver.xi"} <= set(declared)
     for n in declared:
         plain_flat.info[n].nominal = None
-    ds, n_nominal = _run(veh, CompiledModel(flatten(veh), OPTS), "ECE15", after=0.0)
-    ref, n_plain = _run(veh, CompiledModel(plain_flat, OPTS), "ECE15", after=0.0)
+    ds, n_nominal = _run(veh, CompiledModel(flatten(veh), OPTS), "ECE15")
+    ref, n_plain = _run(veh, CompiledModel(plain_flat, OPTS), "ECE15")
     assert n_nominal < 0.75 * n_plain, (n_nominal, n_plain)
     # the same answers: hydrogen to 1e-6 relative, speed to 1e-4 m/s, same events
     assert ds.attrs["h2_consumed_g"] == pytest.approx(ref.attrs["h2_consumed_g"], rel=1e-6)
