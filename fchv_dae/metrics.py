@@ -88,15 +88,15 @@ def energy_balance(terms: dict[str, float]) -> dict[str, float]:
 def mode_durations(ds: xr.Dataset) -> dict[str, float]:
     """Seconds in each mode of the controller (the ``mode`` variable's CF flags),
     from the event log (exact switching times)."""
-    if "mode" not in ds or "flag_meanings" not in ds["mode"].attrs:
+    if "mode" not in ds or "flag_meanings" not in ds.variables["mode"].attrs:
         return {}
-    names = str(ds["mode"].attrs["flag_meanings"]).split()
-    values = [int(v) for v in np.atleast_1d(ds["mode"].attrs["flag_values"])]
+    names = str(ds.variables["mode"].attrs["flag_meanings"]).split()
+    values = [int(v) for v in np.atleast_1d(ds.variables["mode"].attrs["flag_values"])]
     label = dict(zip(values, names, strict=True))
     t0, t1 = float(ds.time.values[0]), float(ds.time.values[-1])
-    times, seq = [t0], [label[int(ds["mode"].values[0])]]
-    for t, frm, to in zip(ds["event_time"].values, ds["event_from"].values,
-                          ds["event_to"].values, strict=True):
+    times, seq = [t0], [label[int(ds.variables["mode"].values[0])]]
+    for t, frm, to in zip(ds.variables["event_time"].values, ds.variables["event_from"].values,
+                          ds.variables["event_to"].values, strict=True):
         if frm != to and to in names:
             if float(t) <= t0:  # the initial cascade happens at t0
                 seq[-1] = str(to)
@@ -130,7 +130,7 @@ def declared_metrics(system, ds: xr.Dataset, params: dict) -> dict[str, float]:
             if path in params:
                 out[name] = float(params[path])
             elif path in ds:
-                out[name] = float(ds[path].values[0])
+                out[name] = float(ds.variables[path].values[0])
     return out
 
 
@@ -164,11 +164,11 @@ def compute_metrics(ds: xr.Dataset, params: dict, system=None) -> dict[str, floa
         out["distance_km"] = dist_km
         out["h2_g_per_100km"] = h2_kg * 1e5 / dist_km if dist_km > 1e-6 else float("nan")
     if "soc" in ds:
-        out["soc_initial"] = float(ds["soc"].values[0])
-        out["soc_final"] = float(ds["soc"].values[-1])
+        out["soc_initial"] = float(ds.variables["soc"].values[0])
+        out["soc_final"] = float(ds.variables["soc"].values[-1])
         out["delta_soc"] = out["soc_final"] - out["soc_initial"]
     if "speed" in ds and "speed_ref" in ds:
-        err = (ds["speed"].values - ds["speed_ref"].values) * 3.6
+        err = (ds.variables["speed"].values - ds.variables["speed_ref"].values) * 3.6
         out["trace_rmse_kmh"] = float(np.sqrt(np.mean(err ** 2)))
         out["trace_max_error_kmh"] = float(np.max(np.abs(err)))
     out["n_events"] = int(ds.sizes.get("event", 0))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr
@@ -54,30 +55,48 @@ def check_params(model, params: dict | None, system=None
     return out, merged
 
 
-def role_variables(ds: xr.Dataset) -> dict[str, xr.DataArray]:
-    """The dataset variables named by their declared roles (``soc``, ``speed``, ``mode``
-    ...): one variable per role, or the sum where the role is declared
-    ``combine="sum"`` (friction braking power of every wheel)."""
+def role_variables(variables: Mapping[str, xr.Variable]) -> dict[str, xr.Variable]:
+    """The variables named by their declared roles (``soc``, ``speed``, ``mode`` ...)
+    from the model's ``variables`` (by path): one variable per role, or the sum where
+    the role is declared ``combine="sum"`` (friction braking power of every wheel)."""
     groups: dict[str, list[str]] = {}
-    for name, var in ds.variables.items():  # (not data_vars: see metrics.energy_terms)
+    for name, var in variables.items():
         role = var.attrs.get("role")
         if role and role != name:
             groups.setdefault(role, []).append(name)
     out = {}
     for role, names in groups.items():
-        first = ds[names[0]]
+        first = variables[names[0]]
         if len(names) > 1 and first.attrs.get("combine") != "sum":
             continue  # ambiguous role: keep the variables under their paths only
-        # one source: a second name of the same values (no copy of the data)
-        da = sum((ds[n] for n in names[1:]), first.copy(deep=len(names) > 1))
-        da.attrs = {k: v for k, v in first.attrs.items() if k not in ("role", "combine")}
+        attrs = {k: v for k, v in first.attrs.items() if k not in ("role", "combine")}
         if len(names) > 1:
-            da.attrs["long_name"] = f"{first.attrs.get('long_name', role)} (sum over " \
-                                    f"{', '.join(names)})"
+            attrs["long_name"] = f"{first.attrs.get('long_name', role)} (sum over " \
+                                 f"{', '.join(names)})"
+            data = sum((variables[n].values for n in names[1:]), first.values.copy())
         else:
-            da.attrs["source"] = names[0]
-        out[role] = da
+            attrs["source"] = names[0]
+            data = first.values  # one source: a second name of the same values (no copy)
+        out[role] = xr.Variable(first.dims, data, attrs)
     return out
+
+
+#: The role variables listed first, in this order (ncdump, Panoply and ``print(ds)``
+#: list in order): the drive, the controller, the energy; then the other roles and
+#: the model's variables by name.
+LEAD_ROLES = ("speed", "speed_ref", "ap", "mode", "soc", "p_fc", "p_batt", "p_motor",
+              "p_friction_brake", "h2_mass")
+
+
+def arrange_by_role(variables: dict[str, xr.Variable]) -> dict[str, xr.Variable]:
+    """The Dataset's variables in their order: the role variables
+    (:func:`role_variables`; :data:`LEAD_ROLES` first), then the model's by path."""
+    friendly = role_variables(variables)
+    lead = list(LEAD_ROLES)
+    order = sorted(friendly, key=lambda n: (lead.index(n) if n in lead else len(lead), n))
+    data = {n: friendly[n] for n in order}
+    data.update((n, v) for n, v in variables.items() if n not in friendly)
+    return data
 
 
 def _cycle_inputs(model, cycle) -> dict:
@@ -257,18 +276,11 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     t = np.arange(t0, t1 + 1e-9, output_step)
     if t[-1] < t1:
         t = np.append(t, t1)
-    ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle), variables=keep)
-    friendly = role_variables(ds)
-    # the friendly variables first (ncdump, Panoply and ``print(ds)`` list in order):
-    # the drive, the controller, the energy, then the rest by name. One Dataset built
-    # from the variables (no coordinates to align): 13 ms per NEDC run, where assign()
-    # then a reordering selection took 17 ms (the same Dataset)
-    lead = ["speed", "speed_ref", "ap", "mode", "soc", "p_fc", "p_batt", "p_motor",
-            "p_friction_brake", "h2_mass"]
-    order = sorted(friendly, key=lambda n: (lead.index(n) if n in lead else len(lead), n))
-    data = {n: friendly[n].variable for n in order}
-    data.update((n, ds.variables[n]) for n in ds.data_vars if n not in friendly)
-    ds = xr.Dataset(data, coords={n: ds.variables[n] for n in ds.coords}, attrs=ds.attrs)
+    # the role variables are added and ordered before the Dataset is built: one
+    # Dataset per run (building a second one in that order, with DataArrays for the
+    # roles, took 16 ms of a 0.2 s NEDC run)
+    ds = model.simulate(t, params=p, inputs=_cycle_inputs(model, cycle), variables=keep,
+                        arrange=arrange_by_role)
     log.info("%s: %d events, %.2f s", cycle.name, ds.attrs.get("n_events", 0),
              _time.perf_counter() - started)
     ds.attrs.update(compute_metrics(ds, pv, vehicle))

@@ -652,7 +652,7 @@ class CompiledModel:
 
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
-                 attrs: dict | None = None, variables=None):
+                 attrs: dict | None = None, variables=None, arrange=None):
         """Integrate over the output times ``t`` and return an xarray.Dataset.
 
         SIGINT and SIGTERM are delivered between solver calls, never inside one
@@ -670,6 +670,10 @@ class CompiledModel:
             Time tables by input name: ``{"driver.v_ref": (times, values)}``.
         variables : list of str, optional
             Model variables to keep in the Dataset (default: all).
+        arrange : callable, optional
+            Orders (and may add to) the Dataset's variables before it is built
+            (:func:`fchv_dae.core.results.make_dataset`); also applied to the partial
+            Dataset of a failed run.
         """
         if variables is not None:
             from .results import output_names
@@ -680,9 +684,9 @@ class CompiledModel:
                 raise ParameterError(f"unknown variable(s) {unknown} in variables; the model's "
                                      f"variables are its states, algebraics, discretes, inputs")
         with interrupts.deferred():
-            return self._simulate(t, params, inputs, attrs, variables)
+            return self._simulate(t, params, inputs, attrs, variables, arrange)
 
-    def _simulate(self, t, params, inputs, attrs, variables=None):
+    def _simulate(self, t, params, inputs, attrs, variables=None, arrange=None):
         from .results import make_dataset
 
         o = self.options
@@ -831,10 +835,10 @@ class CompiledModel:
                 g_end = g_known
         except SimulationError as err:
             err.partial = make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
-                                        attrs or {}, variables)
+                                       attrs or {}, variables, arrange)
             raise
         return make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
-                            attrs or {}, variables)
+                            attrs or {}, variables, arrange)
 
     def _check_start(self, x, p, d, u, du, t0, params):
         """ParameterError when the initial values already sit past a terminal

@@ -126,12 +126,16 @@ def bytes_per_sample(model, variables=None) -> int:
     return 8 * n_float + 4 * n_int + 8
 
 
-def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> xr.Dataset:
+def make_dataset(model, times, rec, p, log, options, attrs, variables=None,
+                 arrange=None) -> xr.Dataset:
     """Assemble the Dataset of a simulation (used by the CasADi backend).
 
     ``rec`` holds the solver's values at each output time, one column per time:
     rows states, implicit unknowns, discretes, inputs, input slopes. Only the
     ``variables`` named are kept (default: all; names as in :func:`output_names`).
+    ``arrange``: a callable that takes the data variables (a dict of
+    ``xarray.Variable`` by name, in the model's order) and returns the dict the
+    Dataset is built from, in its order (it may add variables); default: as they are.
     """
     info_of = model.info
     n = len(times)
@@ -159,9 +163,9 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
     units_of = model.alias_units
     for k, name in zip(range(len(rows)), (model.out_names[i] for i in rows), strict=True):
         info = info_of[name]
-        data[name] = ("time", out[k], {"units": units_of.get(name, _cf_units(info.unit)),
-                                       "long_name": info.description or name,
-                                       "kind": info.kind, **_meaning(info)})
+        data[name] = xr.Variable("time", out[k], {
+            "units": units_of.get(name, _cf_units(info.unit)),
+            "long_name": info.description or name, "kind": info.kind, **_meaning(info)})
     for k, name in enumerate(model.d_names):
         if keep is not None and name not in keep:
             continue
@@ -172,25 +176,28 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None) -> x
             keys = sorted(info.labels)
             a["flag_values"] = np.array(keys, dtype=np.int32)
             a["flag_meanings"] = " ".join(str(info.labels[k2]).replace(" ", "_") for k2 in keys)
-        data[name] = ("time", np.round(D[k]).astype(np.int32), a)
+        data[name] = xr.Variable("time", np.round(D[k]).astype(np.int32), a)
     for k, name in enumerate(model.u_names):
         if keep is not None and name not in keep:
             continue
         info = info_of[name]
-        data[name] = ("time", U[k].copy(), {"units": _cf_units(info.unit),
-                                            "long_name": info.description or name,
-                                            "kind": "input", **_meaning(info)})
+        data[name] = xr.Variable("time", U[k].copy(), {"units": _cf_units(info.unit),
+                                                       "long_name": info.description or name,
+                                                       "kind": "input", **_meaning(info)})
     ne = len(log)
-    data["event_time"] = ("event", np.array([e["time"] for e in log], dtype=float),
-                          {"units": "s", "long_name": "event time"})
-    data["event_guard"] = ("event", np.array([e["guard"] for e in log], dtype=object),
-                           {"long_name": "guard (zero-crossing) that fired"})
-    data["event_from"] = ("event", np.array([e["from"] for e in log], dtype=object),
-                          {"long_name": "mode before the event"})
-    data["event_to"] = ("event", np.array([e["to"] for e in log], dtype=object),
-                        {"long_name": "mode after the event"})
-    data["event_changes"] = ("event", np.array([e["changes"] for e in log], dtype=object),
-                             {"long_name": "discrete variables changed (name:old->new)"})
+    events = {"event_time": ([e["time"] for e in log], float, {"units": "s",
+                                                                "long_name": "event time"}),
+              "event_guard": ([e["guard"] for e in log], object,
+                              {"long_name": "guard (zero-crossing) that fired"}),
+              "event_from": ([e["from"] for e in log], object,
+                             {"long_name": "mode before the event"}),
+              "event_to": ([e["to"] for e in log], object, {"long_name": "mode after the event"}),
+              "event_changes": ([e["changes"] for e in log], object,
+                                {"long_name": "discrete variables changed (name:old->new)"})}
+    for name, (values, dtype, a) in events.items():
+        data[name] = xr.Variable("event", np.array(values, dtype=dtype), a)
+    if arrange is not None:
+        data = arrange(data)
     ds = xr.Dataset(data, coords=coords)
     now = utc_now()
     ds.attrs.update({

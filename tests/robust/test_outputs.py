@@ -101,6 +101,9 @@ def test_partial_result_keeps_the_chosen_variables(veh):
     part = info.value.partial
     assert "stack.p_elec" in part and "motor.tau" not in part
     assert 0 < part.sizes["time"] < 196
+    # named by role like a finished run's Dataset, the role variables first
+    assert list(part.data_vars)[:2] == ["speed", "speed_ref"] and "p_fc" in part
+    np.testing.assert_array_equal(part["p_fc"].values, part["stack.p_elec"].values)
 
 
 def test_core_variables_selection():
