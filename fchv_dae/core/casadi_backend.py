@@ -633,21 +633,40 @@ class CompiledModel:
         G = fn(X.ravel(order="F"), Z.ravel(order="F"), p, d, U.ravel(order="F"), du, ts)[0]
         return G.reshape(k, -1).T
 
-    def _uniform_ahead(self, tout, j, tc, b):
+    def _uniform_runs(self, tout) -> np.ndarray:
+        """For each output index ``j >= 1``: how many output times from ``tout[j]`` on
+        (at most ``options.chunk``) continue the spacing ``tout[j] - tout[j-1]`` from
+        ``tout[j-1]``, to 1e-12 of the last time (computed once per run)."""
+        n, c = len(tout), self.options.chunk
+        eps = 1e-12 * max(1.0, abs(float(tout[-1])))
+        runs = np.zeros(n, dtype=int)
+        base, dt, ok = tout[:-1], np.diff(tout), np.ones(n - 1, dtype=bool)
+        for i in range(min(c, n - 1)):  # does tout[j + i] continue the spacing?
+            m = n - 1 - i  # the j whose point j + i exists
+            ok[:m] &= np.abs(tout[1 + i:] - base[:m] - dt[:m] * (i + 1)) <= eps
+            ok[m:] = False
+            runs[1:] += ok
+        return runs
+
+    def _uniform_ahead(self, tout, j, tc, b, runs):
         """How many output times from ``tout[j]`` on are equally spaced after ``tc``
         and inside ``(tc, b]`` (at most ``options.chunk``; the largest of
-        :data:`GRID_SIZES` that fits, 0 for none), and their spacing."""
+        :data:`GRID_SIZES` that fits, 0 for none), and their spacing. ``runs``: from
+        :meth:`_uniform_runs`, which answers at once when ``tc`` is an output time."""
         o = self.options
         eps = 1e-12 * max(1.0, abs(b))
         if j + 1 >= len(tout) or tout[j + 1] > b + eps:  # (cheap exit: not two output times)
             return 0, 0.0
-        ahead = tout[j:j + o.chunk]
-        dt = ahead[0] - tc
+        dt = tout[j] - tc
         if not 0 < dt <= o.max_segment:
             return 0, 0.0
-        ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
-                                   <= eps)
-        k = len(ok) if ok.all() else int(np.argmin(ok))
+        if tc == tout[j - 1]:
+            k = min(int(runs[j]), int(np.searchsorted(tout, b + eps, side="right")) - j)
+        else:  # after an event: the spacing from tc is another one
+            ahead = tout[j:j + o.chunk]
+            ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
+                                       <= eps)
+            k = len(ok) if ok.all() else int(np.argmin(ok))
         return max((g for g in GRID_SIZES if g <= k), default=0), dt
 
     # ------------------------------------------------------------------
@@ -732,6 +751,14 @@ class CompiledModel:
             rec[:, len(rec_t)] = np.concatenate([x, zz, d, u, du])
             rec_t.append(tt)
 
+        rows = np.cumsum([0, len(x), len(zz), len(d), nu, nu])
+
+        def record_block(ts, X, Z, d, U, du):  # several output times at once
+            c = slice(len(rec_t), len(rec_t) + len(ts))
+            for r, v in enumerate((X, Z, d[:, None], U, du[:, None])):
+                rec[rows[r]:rows[r + 1], c] = v
+            rec_t.extend(ts)
+
         def handle(cand, g0, xa, zza, x1, zz1, d, u_at, du, ta, h, en):
             nonlocal n_events
             te, x, zz, fired = self._locate(cand, g0, xa, zza, x1, zz1, p, d, u_at, du, ta, h,
@@ -746,6 +773,7 @@ class CompiledModel:
             return te, x, zz, d
 
         record(t0, x, zz, d, u, du)
+        runs = self._uniform_runs(tout)
         try:
             du_prev = du
             g_end = None
@@ -774,7 +802,7 @@ class CompiledModel:
                     else:
                         g0, en = g_known
                     g_known = None
-                    k, dt = (self._uniform_ahead(tout, j, tc, b) if o.chunk > 1
+                    k, dt = (self._uniform_ahead(tout, j, tc, b, runs) if o.chunk > 1
                              else (0, 0.0))
                     if k >= 2:
                         try:
@@ -787,20 +815,17 @@ class CompiledModel:
                         U = (u_a[:, None] + du[:, None] * (ts - a)[None, :] if nu
                              else np.zeros((0, k)))
                         G = self._guards_grid(X, Z, p, d, U, du, ts)
-                        ta, xa, zza, ga, ua = tc, x, zz, g0, uc
-                        hit = False
-                        for i in range(k):
-                            cand = self._crossed(ga, G[:, i], en)
-                            if cand.size:
-                                tc, x, zz, d = handle(cand, ga, xa, zza, X[:, i], Z[:, i], d,
-                                                      u_at, du, ta, ts[i] - ta, en)
-                                hit = True
-                                break
-                            ta, xa, zza, ga, ua = ts[i], X[:, i], Z[:, i], G[:, i], U[:, i]
-                            record(ts[i], xa, zza, d, ua, du)
-                            j += 1
-                        if not hit:
-                            tc, x, zz, g_known = ta, xa, zza, (ga, en)
+                        i = self._first_crossing(g0, G, en)  # (k: no guard crossed)
+                        if i:  # the points before the first crossing are kept
+                            record_block(ts[:i], X[:, :i], Z[:, :i], d, U[:, :i], du)
+                            j += i
+                        if i == k:
+                            tc, x, zz, g_known = ts[-1], X[:, -1], Z[:, -1], (G[:, -1], en)
+                            continue
+                        ta, xa, zza, ga = ((tc, x, zz, g0) if i == 0 else
+                                           (ts[i - 1], X[:, i - 1], Z[:, i - 1], G[:, i - 1]))
+                        tc, x, zz, d = handle(self._crossed(ga, G[:, i], en), ga, xa, zza,
+                                              X[:, i], Z[:, i], d, u_at, du, ta, ts[i] - ta, en)
                         continue
                     target = min(tout[j], b) if j < n_out else b
                     h = min(target - tc, o.max_segment)
@@ -887,6 +912,18 @@ class CompiledModel:
         # not on the firing side before, strictly on it after
         mask = en & (s * g0 <= 0) & (s * g1 > 0)
         return np.nonzero(mask)[0]
+
+    def _first_crossing(self, g0, G, en) -> int:
+        """The first column of ``G`` (the guards at successive points after the point
+        of ``g0``) where an enabled guard crosses, as :meth:`_crossed` decides;
+        ``G.shape[1]`` when none does."""
+        k = G.shape[1]
+        if not g0.size:
+            return k
+        s = self.event_dir[:, None]
+        before = np.concatenate([g0[:, None], G[:, :-1]], axis=1)
+        hit = (en[:, None] & (s * before <= 0) & (s * G > 0)).any(axis=0)
+        return int(np.argmax(hit)) if hit.any() else k
 
     def _locate(self, cand, g0, x0, zz0, x1, zz1, p, d, u_at, du, t0, h, en):
         """Earliest crossing among candidate guards; returns the firing-side state.

@@ -129,3 +129,41 @@ def test_linear_input_guard_fires_once():
     ds = m.simulate(np.linspace(0.0, 10.0, 11))
     assert ds["event_time"].size == 1
     assert float(ds["event_time"][0]) == pytest.approx(3.0, abs=1e-8)
+
+
+def test_uniform_runs_choose_the_same_calls_as_the_direct_check():
+    # the run lengths computed once per run answer _uniform_ahead for an output time;
+    # they must give the grid call the direct check of the next times gives, on grids
+    # with uniform stretches of several spacings, gaps, and points off the spacing
+    from fchv_dae.core.casadi_backend import GRID_SIZES
+
+    m = probe([0.0, 1.0], [0.0, 1.0])
+    rng = np.random.default_rng(3)
+    pieces, t = [], 0.0
+    for _ in range(40):
+        dt, n = rng.choice([0.1, 0.25, 1.0, 0.37]), int(rng.integers(1, 30))
+        pieces.append(t + dt * np.arange(1, n + 1))
+        t = pieces[-1][-1] + (rng.random() if rng.random() < 0.3 else 0.0)
+    tout = np.concatenate([[0.0], *pieces])
+    tout = tout[np.concatenate([[True], np.diff(tout) > 0])]
+    runs = m._uniform_runs(tout)
+
+    def direct(j, tc, b):
+        eps = 1e-12 * max(1.0, abs(b))
+        ahead = tout[j:j + m.options.chunk]
+        dt = ahead[0] - tc
+        if len(ahead) < 2 or not 0 < dt <= m.options.max_segment:
+            return 0, 0.0
+        ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
+                                   <= eps)
+        k = len(ok) if ok.all() else int(np.argmin(ok))
+        return max((g for g in GRID_SIZES if g <= k), default=0), dt
+
+    checked = 0
+    for j in range(1, len(tout)):
+        for b in (tout[-1], tout[min(j + 5, len(tout) - 1)], tout[j] + 0.5):
+            got = m._uniform_ahead(tout, j, tout[j - 1], b, runs)
+            want = direct(j, tout[j - 1], b)
+            assert got[0] == want[0] and (got[0] == 0 or got[1] == want[1]), (j, b)
+            checked += got[0] > 0
+    assert checked > 100  # (most of the choices are grid calls)
