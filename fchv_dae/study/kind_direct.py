@@ -59,7 +59,7 @@ def run(study: Study, ctx: Context) -> None:
     flo, fhi = study.bounds
     k, sign = len(flo), -1.0 if study.sense == "maximize" else 1.0
     if study.baseline:
-        ctx.evaluate([None], "baseline", 0)
+        ctx.evaluate([None], "baseline", 0, defer=True)
     start = np.array([o.start.get(v.path, 0.5 * (v.min + v.max)) for v in study.variables])
     it, history, cache = [0], [], {}
 

@@ -120,7 +120,7 @@ def run(study: Study, ctx: Context) -> None:
     model = doe.PolynomialModel(d.model, study.variable_names)
     responses = [(m, c) for m in study.responses for c in cycles]
     if study.baseline:
-        ctx.evaluate([None], "baseline", 0)
+        ctx.evaluate([None], "baseline", 0, defer=True)
     rows: list = []  # (round, point) of every design point, once; confirms: (point, recs)
     confirms: list = []
     history: dict = {n: [] for n in ("obj", "con", "lo", "hi", "opt", "pred", "conf", "r2",

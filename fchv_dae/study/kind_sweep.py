@@ -38,7 +38,7 @@ def planned(study: Study) -> int:
 
 def run(study: Study, ctx: Context) -> None:
     if study.baseline:
-        ctx.evaluate([None], "baseline", 0)
+        ctx.evaluate([None], "baseline", 0, defer=True)
     d = study.options.design
     pts = doe.generate(study.variables, d.method, "linear", d.points, d.seed, d.levels)
     recs = ctx.evaluate(list(pts), "sweep", 0)

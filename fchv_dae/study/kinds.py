@@ -4,7 +4,8 @@ A kind is one module ``fchv_dae/study/kind_<name>.py`` (``kind = "<name>"``) wit
 ``Options`` (a pydantic model of its own TOML tables), ``planned(study) -> int`` (the
 evaluations it expects, for the interrupt message) and ``run(study, ctx)``: the method as
 plain sequential code on a :class:`Context`, whose ``evaluate(points, role, round)`` runs
-points on every cycle in parallel, skipping those the archive holds (so a rerun resumes),
+points on every cycle in parallel, skipping those the archive holds (so a rerun resumes;
+``defer=True`` submits them with the next call's points),
 and whose ``put`` (and ``store.set_attr``) leave results for the report. The schema core, the store
 and the report know no kind. Kinds here: ``rsm`` (Xuan, Kim & Kim 2011), ``sweep``,
 ``direct``.
@@ -50,6 +51,7 @@ class Context:
 
     def __init__(self, study: Study, store: Store, ex: Any, evaluate: Any, timeout: float):
         self.study, self.store, self.ex, self.fn, self.timeout = study, store, ex, evaluate, timeout
+        self._deferred: list = []  # tasks submitted with the next evaluate (defer=True)
 
     def _check(self, status: str, msg: str, metrics: dict) -> tuple[str, str]:
         if status != "ok":
@@ -67,19 +69,31 @@ class Context:
                 return "invalid", f"{m} = {v:.3g} > validity limit {limit:g}"
         return "ok", ""
 
-    def evaluate(self, points: list[np.ndarray | None], role: str, rnd: int = 0
-                 ) -> list[dict[str, dict]]:
-        """Records ``{cycle: record}`` of each point; runs only what the archive lacks."""
+    def evaluate(self, points: list[np.ndarray | None], role: str, rnd: int = 0,
+                 defer: bool = False) -> list[dict[str, dict]] | None:
+        """Records ``{cycle: record}`` of each point; runs only what the archive lacks.
+
+        ``defer``: submit the points with the next call's instead of waiting for them
+        now (returns None); for a run nothing before that call depends on, such as the
+        baseline, which then shares the workers with the first design instead of running
+        alone (paper study, two workers: 0.29 s of a 10 s study)."""
         s, tasks, keys = self.study, [], []
+        queued = {t[0][0] for t in self._deferred}
         for p in points:
             keys.append({c: f"{c}@{point_id(p)}" for c in s.cycles})
             x = {} if p is None else dict(zip(s.variable_names, map(float, p), strict=True))
             for c, key in keys[-1].items():
-                if key not in self.store.records and key not in [t[0][0] for t in tasks]:
-                    tasks.append(((key, c, x), (self.fn, s.params(p), c, s.vehicle, s.controller)))
+                if key not in self.store.records and key not in queued:
+                    queued.add(key)
+                    tasks.append(((key, c, x, role, rnd),
+                                  (self.fn, s.params(p), c, s.vehicle, s.controller)))
+        if defer:
+            self._deferred += tasks
+            return None
+        tasks, self._deferred = self._deferred + tasks, []
 
         def done(task: tuple, result: tuple) -> None:
-            key, cycle, x = task
+            key, cycle, x, role, rnd = task
             status, msg = self._check(result[0], result[1], result[2])
             self.store.add({"key": key, "status": status, "message": msg, "role": role,
                             "round": rnd, "cycle": cycle, "elapsed_s": result[3], "x": x,
@@ -87,6 +101,11 @@ class Context:
 
         execute.run(self.ex, tasks, done, self.timeout)
         return [{c: self.store.records[k] for c, k in ks.items()} for ks in keys]
+
+    def flush(self) -> None:
+        """Run what :meth:`evaluate` deferred and nothing has run since."""
+        if self._deferred:
+            self.evaluate([], "", 0)
 
     def measure(self, recs: dict[str, dict]) -> tuple[float, float] | None:
         """``(objective in minimise sense, worst violation)`` of a point, or ``None``."""
@@ -130,6 +149,7 @@ def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
             with execute.executor(workers, scheduler, client) as ex:
                 ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout)
                 kind.run(study, ctx)
+                ctx.flush()
             if store.dirty:
                 store.set_attr("finished", now())
             return store.dataset()

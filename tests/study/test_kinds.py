@@ -119,3 +119,30 @@ def test_a_study_without_constraints_runs_shows_and_plots(tmp_path, kind, tables
 
     plot_study(load(tmp_path / "n.nc"), str(tmp_path / "n.png"))
     assert (tmp_path / "n.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("kind", ["rsm", "sweep", "direct"])
+def test_the_baseline_shares_the_first_batch(tmp_path, monkeypatch, kind):
+    # nothing before the first design depends on the baseline: it is submitted with
+    # that batch (the workers share it) instead of running alone first
+    from fchv_dae.study import execute
+
+    batches = []
+    real = execute.run
+
+    def spy(ex, tasks, on_done, timeout=execute.TIMEOUT):
+        batches.append([t[0][3] for t in tasks])
+        return real(ex, tasks, on_done, timeout)
+
+    monkeypatch.setattr(execute, "run", spy)
+    extra = {"rsm": "", "sweep": 'kind = "sweep"', "direct": 'kind = "direct"'}[kind]
+    tables = '[design]\nmethod = "full-factorial"\nlevels = 3\n' if kind == "sweep" else ""
+    text = tiny(tmp_path, tables=tables, study_extra=extra).read_text()
+    if kind == "direct":  # (continuous variables only)
+        text = text.replace('"stack.n_cells" = { min = 80, max = 160, integer = true }', "")
+    (tmp_path / "b.toml").write_text(text)
+    ds = run_study(Study.from_toml(tmp_path / "b.toml"), tmp_path / "b.nc",
+                   evaluate=fakes.bowl)
+    assert batches[0][0] == "baseline" and len(batches[0]) > 1, batches[0]
+    assert sum(b.count("baseline") for b in batches) == 1
+    assert (ds["role"].values == "baseline").sum() == 1
