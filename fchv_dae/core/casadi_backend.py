@@ -403,11 +403,35 @@ class CompiledModel:
 
     def _integrator(self, k: int) -> _Buffered:
         """The integrator over scaled time [0, 1] returning ``k`` equally spaced points
-        (built on first use)."""
+        (built on first use; compiled to C with every other size a run uses, see
+        :meth:`_compile_integrators`)."""
         F = self._integrators.get(k)
         if F is None:
-            F = self._integrators[k] = _Buffered(self._build_integrator(k))
+            if self.options.jit and self.options.method == "rosenbrock":
+                self._compile_integrators(k)
+            F = self._integrators.get(k)
+            if F is None:
+                F = self._integrators[k] = _Buffered(self._build_integrator(k))
         return F
+
+    def _compile_integrators(self, k: int) -> None:
+        """Compile the integrator of ``k`` points to C together with every other size
+        not built yet (one call, and :data:`GRID_SIZES` when ``options.chunk`` > 1:
+        a vehicle run uses them all), the compilers side by side
+        (:func:`fchv_dae.core.codegen.compiled_many`); a size that does not compile
+        is left to the virtual machine."""
+        from . import model_cache
+        from .codegen import compiled_many
+
+        sizes = [k] + [n for n in ((1, *GRID_SIZES) if self.options.chunk > 1 else (1,))
+                       if n != k and n not in self._integrators]
+        key = self._cache_key
+        folder = model_cache.cache_dir() if key else None
+        jobs = [(f"dae{n}", lambda n=n: self._build_integrator(n),
+                 f"{key}-dae{n}" if key else f"dae{n}") for n in sizes]
+        for n, C in zip(sizes, compiled_many(jobs, folder), strict=True):
+            if C is not None:
+                self._integrators[n] = _Buffered(C)
 
     def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
@@ -415,19 +439,7 @@ class CompiledModel:
         if self.options.method == "idas":
             return ca.integrator(name, "idas", self._dae, 0.0, grid,
                                  dict(self._iopts, calc_ic=calc_ic))
-        def build():
-            return ca.integrator(name, "rosenbrock", self._dae, 0.0, grid, self._iopts)
-
-        if self.options.jit:
-            from . import model_cache
-            from .codegen import compiled
-
-            key = self._cache_key
-            folder = model_cache.cache_dir() if key else None
-            C = compiled(name, build, folder, f"{key}-{name}" if key else name)
-            if C is not None:
-                return C
-        return build()
+        return ca.integrator(name, "rosenbrock", self._dae, 0.0, grid, self._iopts)
 
     @property
     def flat(self) -> FlatSystem:

@@ -125,7 +125,7 @@ def test_a_new_process_loads_the_libraries_instead_of_compiling(tmp_path, monkey
     def no_compile(*a, **k):
         raise AssertionError("the compiler ran although the library was cached")
 
-    monkeypatch.setattr(codegen.subprocess, "run", no_compile)
+    monkeypatch.setattr(codegen.subprocess, "Popen", no_compile)
     m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))  # from the cache
     assert m._integrator(1).f.class_name() == "External"
     np.testing.assert_array_equal(m.simulate(t)["c.v"].values, ref["c.v"].values)
@@ -153,19 +153,23 @@ def test_a_signal_during_the_compile_stops_the_run(tmp_path, monkeypatch):
     """SIGINT while the compiler runs is delivered when it returns (CasADi's own jit
     compiled through system(), which ignores SIGINT in the caller: the run went on)."""
     monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
-    real = subprocess.run
+    real = subprocess.Popen
     calls = []
 
-    def run(*a, **k):
+    def popen(*a, **k):
         calls.append(a)
-        os.kill(os.getpid(), signal.SIGINT)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
         return real(*a, **k)
 
-    monkeypatch.setattr(codegen.subprocess, "run", run)
+    monkeypatch.setattr(codegen.subprocess, "Popen", popen)
     m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
     with pytest.raises(KeyboardInterrupt):
         m.simulate(np.linspace(0, 1, 101))
-    assert len(calls) == 1  # stopped after the first compile, nothing compiled after it
+    # stopped before the next compiler started (those running were killed), and no
+    # library was kept
+    assert len(calls) == 1
+    assert list(tmp_path.glob("*.so")) == []
 
 
 def test_a_cached_unit_string_spares_pint_in_a_new_process(tmp_path):
