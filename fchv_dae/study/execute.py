@@ -82,6 +82,19 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
+def _import_what_workers_share() -> None:
+    """Import, before the workers are forked, what each would import on its own: xarray
+    looks for the duck-array libraries it knows (dask.array when Dask is installed,
+    0.46 s) at the first Variable a process creates, which every worker's first run
+    and the study's first checkpoint did each; a worker forked after it inherits them
+    (paper study with Dask installed, two workers: 11.4 -> 10.7 s, medians of 2
+    alternating; without Dask a Variable costs microseconds here)."""
+    import numpy as np
+    import xarray as xr
+
+    xr.Variable("x", np.zeros(1))
+
+
 @contextlib.contextmanager
 def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
              ) -> Iterator[Executor]:
@@ -104,6 +117,7 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
     if workers <= 1:
         yield InlineExecutor()
         return
+    _import_what_workers_share()
     pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
     try:
         yield pool

@@ -41,3 +41,18 @@ def fails_at_low_p(params, cycle, vehicle, controller):
     if params.get("hcu.p_threshold", 8000.0) < 3000:
         raise RuntimeError("solver gave up")
     return bowl(params, cycle, vehicle, controller)
+
+
+def bowl_counting_imports(params, cycle, vehicle, controller):
+    """:func:`bowl`, plus ``new_modules``: the modules this process imported to make its
+    first xarray Variable (what a worker's first run imports beyond the parent's)."""
+    import sys
+
+    import numpy as np
+    import xarray as xr
+
+    before = set(sys.modules)
+    xr.Variable("x", np.zeros(1))
+    out = bowl(params, cycle, vehicle, controller)
+    out["new_modules"] = float(len(set(sys.modules) - before))
+    return out

@@ -146,3 +146,13 @@ def test_the_baseline_shares_the_first_batch(tmp_path, monkeypatch, kind):
     assert batches[0][0] == "baseline" and len(batches[0]) > 1, batches[0]
     assert sum(b.count("baseline") for b in batches) == 1
     assert (ds["role"].values == "baseline").sum() == 1
+
+
+def test_workers_inherit_what_xarray_imports_for_a_first_variable(tmp_path):
+    # xarray imports the duck-array libraries it knows (dask.array when installed,
+    # ~0.5 s) at a process's first Variable; the study imports them before it forks
+    # its workers, so no worker pays that again in its first run
+    study = Study.from_toml(tiny(tmp_path, rounds=1))
+    ds = run_study(study, tmp_path / "w.nc", workers=2, evaluate=fakes.bowl_counting_imports)
+    assert (ds["status"].values == "ok").all()
+    assert ds["new_modules"].values.max() == 0
