@@ -403,7 +403,7 @@ class CompiledModel:
 
     def _integrator(self, k: int) -> _Buffered:
         """The integrator over scaled time [0, 1] returning ``k`` equally spaced points
-        (built on first use; compiled to C with every other size a run uses, see
+        (built on first use; compiled to C with the other sizes, see
         :meth:`_compile_integrators`)."""
         F = self._integrators.get(k)
         if F is None:
@@ -415,22 +415,21 @@ class CompiledModel:
         return F
 
     def _compile_integrators(self, k: int) -> None:
-        """Compile the integrator of ``k`` points to C together with every other size
-        not built yet (one call, and :data:`GRID_SIZES` when ``options.chunk`` > 1:
-        a vehicle run uses them all), the compilers side by side
-        (:func:`fchv_dae.core.codegen.compiled_many`); a size that does not compile
-        is left to the virtual machine."""
+        """Compile the integrators to C, every size a run uses in one library (1 output
+        point, and :data:`GRID_SIZES` when ``options.chunk`` > 1: a vehicle run uses
+        them all), kept beside the cache entry (:func:`fchv_dae.core.codegen.
+        compiled_library`); left to the virtual machine when that fails."""
         from . import model_cache
-        from .codegen import compiled_many
+        from .codegen import compiled_library
 
-        sizes = [k] + [n for n in ((1, *GRID_SIZES) if self.options.chunk > 1 else (1,))
-                       if n != k and n not in self._integrators]
+        sizes = sorted({k, 1, *(GRID_SIZES if self.options.chunk > 1 else ())})
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
-        jobs = [(f"dae{n}", lambda n=n: self._build_integrator(n),
-                 f"{key}-dae{n}" if key else f"dae{n}") for n in sizes]
-        for n, C in zip(sizes, compiled_many(jobs, folder), strict=True):
-            if C is not None:
+        tag = "dae" + "-".join(map(str, sizes))
+        funcs = [(f"dae{n}", lambda n=n: self._build_integrator(n)) for n in sizes]
+        for n, C in zip(sizes, compiled_library(funcs, folder, f"{key}-{tag}" if key else tag),
+                        strict=True):
+            if C is not None and n not in self._integrators:
                 self._integrators[n] = _Buffered(C)
 
     def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:

@@ -2,19 +2,20 @@
 
 :func:`compiled` writes a Function as C (CasADi's ``CodeGenerator``), compiles it
 into a shared library with ``$CC`` or ``gcc`` (``-O2``) and loads it back
-(``casadi.external``); :func:`compiled_many` does several at once, the compilers side
-by side. Without a compiler, or when compiling fails, it returns
+(``casadi.external``); :func:`compiled_library` puts several Functions in one
+library. Without a compiler, or when compiling fails, it returns
 None and the caller keeps the CasADi virtual machine (same results, bit for bit
 on the paper vehicle). A library compiled for a cached model is kept beside its
 cache entry (:mod:`fchv_dae.core.model_cache`), so a new process loads it in
 milliseconds instead of compiling again. Optimisation level, measured on the paper
-vehicle's five integrators (whole runs, medians of 9 alternating in one process):
-``-O1`` compiles in 6.1 s one after the other, ``-O2`` in 8.5 s with NEDC 4.5 % and
-UDDS 5.5 % faster, ``-O3`` in 11.7 s with NEDC 3.4 % and UDDS 6.7 % faster (an earlier
-measure of the calls alone: ``-O0`` 1.8x slower than ``-O1``). ``-O2``, compiled side
-by side on two cores, costs less wall time than ``-O1`` one after the other did.
-``-march=native`` is not used: a cache folder shared by machines of different CPUs
-would load a library that stops the process with SIGILL.
+vehicle's five integrators (whole runs, medians of 9 alternating in one process;
+compile times of five separate libraries one after the other): ``-O1`` 6.1 s,
+``-O2`` 8.5 s with NEDC 4.5 % and UDDS 5.5 % faster, ``-O3`` 11.7 s with NEDC 3.4 %
+and UDDS 6.7 % faster (an earlier measure of the calls alone: ``-O0`` 1.8x slower
+than ``-O1``). The five integrators share their DAE functions: as one library at
+``-O2`` they compile in 2.4 s. ``-march=native`` is not used: a cache folder shared
+by machines of different CPUs would load a library that stops the process with
+SIGILL.
 
 Why not CasADi's own ``jit`` option: its shell compiler runs the compiler through
 C's ``system()``, which by POSIX ignores SIGINT in the calling process while the
@@ -66,43 +67,36 @@ def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | N
     ``folder/<tag>-<sha256>.so`` when that library exists intact, else generated,
     compiled and (when ``folder`` is given) stored there atomically; None when there
     is no compiler or the compile fails."""
-    return compiled_many([(name, build, tag)], folder)[0]
+    return compiled_library([(name, build)], folder, tag)[0]
 
 
-def compiled_many(jobs: list[tuple[str, Callable[[], ca.Function], str]],
-                  folder: Path | None) -> list[ca.Function | None]:
-    """:func:`compiled` for several ``(name, build, tag)`` at once: the libraries not
-    in ``folder`` are compiled side by side, one compiler per usable CPU (the paper
-    vehicle's five integrators at ``-O2`` on two cores: 8.5 s one after the other,
-    ~5 s side by side). None for each one that cannot be compiled."""
-    out: list[ca.Function | None] = [_load(name, folder, tag) for name, _, tag in jobs]
-    todo = [i for i, f in enumerate(out) if f is None]
-    cc = compiler() if todo else None
+def compiled_library(funcs: list[tuple[str, Callable[[], ca.Function]]], folder: Path | None,
+                     tag: str) -> list[ca.Function | None]:
+    """:func:`compiled` for several ``(name, build)`` in one library ``<tag>``: their
+    common parts are generated and compiled once (the paper vehicle's five
+    integrators at ``-O2``: one library of 355 kB compiled in 2.4 s, against five of
+    125 kB in 1.5 s each). All None when it cannot be compiled."""
+    names = [n for n, _ in funcs]
+    lib = _load(folder, tag)
+    if lib is not None:
+        try:
+            return [ca.external(n, str(lib)) for n in names]
+        except RuntimeError as exc:  # e.g. built for another machine, or other contents
+            solver_logger.debug("compiled library %s unusable (%s); rebuilt", lib, exc)
+            lib.unlink(missing_ok=True)
+    cc = compiler()
     if cc is None:
-        return out
+        return [None] * len(funcs)
+    fs = [build() for _, build in funcs]
     try:
-        with tempfile.TemporaryDirectory(prefix="fchv-dae-cc-") as tmp:
-            srcs = {}
-            for i in todo:
-                f = jobs[i][1]()
-                gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-                gen.add(f)
-                gen.generate(tmp + os.sep)
-                srcs[i] = f.name()
-            results = _run_compilers(cc, tmp, {i: (f"{srcs[i]}.c", f"{jobs[i][2]}.so")
-                                              for i in todo})
-            for i, err in results.items():
-                if err is not None:
-                    solver_logger.debug("compiling %s with %s failed (%s); the CasADi "
-                                        "virtual machine runs it", srcs[i], cc, err)
-                    continue
-                out[i] = _keep(Path(tmp) / f"{jobs[i][2]}.so", srcs[i], folder, jobs[i][2])
+        return _compile(fs, cc, folder, tag)
     except (OSError, RuntimeError) as exc:  # no writable temporary folder, ...
-        solver_logger.debug("compiling failed (%s); the CasADi virtual machine runs it", exc)
-    return out
+        solver_logger.debug("compiling %s failed (%s); the CasADi virtual machine runs it",
+                            ", ".join(names), exc)
+        return [None] * len(funcs)
 
 
-def _load(name: str, folder: Path | None, tag: str) -> ca.Function | None:
+def _load(folder: Path | None, tag: str) -> Path | None:
     """The library ``folder/<tag>-<sha256>.so`` when one exists intact."""
     if folder is None:
         return None
@@ -114,61 +108,34 @@ def _load(name: str, folder: Path | None, tag: str) -> ca.Function | None:
             solver_logger.debug("compiled library %s damaged; removed", lib)
             lib.unlink(missing_ok=True)
             continue
-        try:
-            return ca.external(name, str(lib))
-        except RuntimeError as exc:  # e.g. built for another machine
-            solver_logger.debug("compiled library %s unusable (%s); rebuilt", lib, exc)
-            lib.unlink(missing_ok=True)
+        return lib
     return None
 
 
-def _run_compilers(cc: str, cwd: str, jobs: dict) -> dict:
-    """Compile ``{key: (source, library)}`` in ``cwd``, at most one compiler per usable
-    CPU at a time; ``{key: None (compiled) or the compiler's first error line}``. The
-    compilers are children of this process: a signal here (recorded by
-    :mod:`fchv_dae.core.interrupts`) is delivered before the next compiler would start
-    or when the last one returns, and compilers still running then are killed."""
-    width = parallel_width()
-    waiting, running, done = list(jobs), {}, {}
-    try:
-        while waiting or running:
-            while waiting and len(running) < width:
-                interrupts.check()  # a signal since the last start: start no more
-                key = waiting.pop(0)
-                src, lib = jobs[key]
-                running[key] = subprocess.Popen([cc, *FLAGS, src, "-o", lib, "-lm"], cwd=cwd,
-                                                stdout=subprocess.DEVNULL,
-                                                stderr=subprocess.PIPE, text=True)
-            key = next(iter(running))
-            proc = running.pop(key)
-            _, err = proc.communicate()
-            lines = err.splitlines()
-            done[key] = None if proc.returncode == 0 else next(
-                (ln for ln in lines if "error" in ln), lines[-1] if lines else
-                f"exit status {proc.returncode}")
-    finally:
-        for proc in running.values():
-            proc.kill()
-            proc.wait()
-    interrupts.check()  # a signal during the compile stops the run here
-    return done
-
-
-def parallel_width() -> int:
-    """Compilers run side by side: the CPUs this process may use."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
-
-
-def _keep(out: Path, name: str, folder: Path | None, tag: str) -> ca.Function:
-    """Load the compiled library ``out``, kept first in ``folder`` under its SHA-256."""
-    if folder is not None:
-        lib = folder / f"{tag}-{_digest(out)}.so"
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            atomic_write(lib, lambda part: shutil.copyfile(out, part))
-            out = lib
-        except OSError as exc:  # a cache that cannot be written (or is a file):
-            solver_logger.debug("compiled library not kept (%s)", exc)  # load from tmp
-    return ca.external(name, str(out))
+def _compile(fs: list[ca.Function], cc: str, folder: Path | None, tag: str
+             ) -> list[ca.Function | None]:
+    with tempfile.TemporaryDirectory(prefix="fchv-dae-cc-") as tmp:
+        src = f"{fs[0].name()}.c"
+        gen = ca.CodeGenerator(src, {"with_header": False})
+        for f in fs:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        out = Path(tmp) / f"{tag}.so"
+        run = subprocess.run([cc, *FLAGS, src, "-o", out.name, "-lm"], cwd=tmp,
+                             capture_output=True, text=True, check=False)
+        interrupts.check()  # a signal during the compile stops the run here
+        if run.returncode != 0:
+            lines = run.stderr.splitlines()  # the compiler's first error line
+            err = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "")
+            solver_logger.debug("compiling %s with %s failed (%s); the CasADi virtual "
+                                "machine runs it", src, cc, err)
+            return [None] * len(fs)
+        if folder is not None:
+            lib = folder / f"{tag}-{_digest(out)}.so"
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                atomic_write(lib, lambda part: shutil.copyfile(out, part))
+                out = lib
+            except OSError as exc:  # a cache that cannot be written (or is a file):
+                solver_logger.debug("compiled library not kept (%s)", exc)  # load from tmp
+        return [ca.external(f.name(), str(out)) for f in fs]

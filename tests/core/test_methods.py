@@ -83,10 +83,12 @@ def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkey
     # the same arithmetic: the same numbers to the last bit
     np.testing.assert_array_equal(a["c.v"].values, b["c.v"].values)
     np.testing.assert_array_equal(a["event_time"].values, b["event_time"].values)
-    # the libraries sit beside the cache entry, under its key
+    # one library beside the cache entry, under its key, holds every size of the run
     (entry,) = [f for f in tmp_path.glob("*.pkl") if f.stem == cc._cache_key]
-    libs = sorted(f.name for f in tmp_path.glob(f"{entry.stem}-dae*.so"))
-    assert any(n.startswith(f"{entry.stem}-dae1-") for n in libs) and len(libs) >= 2
+    (lib,) = tmp_path.glob(f"{entry.stem}-dae*.so")
+    assert lib.name.startswith(f"{entry.stem}-dae1-2-4-8-16-")
+    assert {n for n, F in cc._integrators.items() if F.f.class_name() == "External"} == {
+        1, 2, 4, 8, 16}
 
 
 @needs_cc
@@ -125,7 +127,7 @@ def test_a_new_process_loads_the_libraries_instead_of_compiling(tmp_path, monkey
     def no_compile(*a, **k):
         raise AssertionError("the compiler ran although the library was cached")
 
-    monkeypatch.setattr(codegen.subprocess, "Popen", no_compile)
+    monkeypatch.setattr(codegen.subprocess, "run", no_compile)
     m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))  # from the cache
     assert m._integrator(1).f.class_name() == "External"
     np.testing.assert_array_equal(m.simulate(t)["c.v"].values, ref["c.v"].values)
@@ -153,23 +155,19 @@ def test_a_signal_during_the_compile_stops_the_run(tmp_path, monkeypatch):
     """SIGINT while the compiler runs is delivered when it returns (CasADi's own jit
     compiled through system(), which ignores SIGINT in the caller: the run went on)."""
     monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
-    real = subprocess.Popen
+    real = subprocess.run
     calls = []
 
-    def popen(*a, **k):
+    def run(*a, **k):
         calls.append(a)
-        if len(calls) == 1:
-            os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)
         return real(*a, **k)
 
-    monkeypatch.setattr(codegen.subprocess, "Popen", popen)
+    monkeypatch.setattr(codegen.subprocess, "run", run)
     m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
     with pytest.raises(KeyboardInterrupt):
         m.simulate(np.linspace(0, 1, 101))
-    # stopped before the next compiler started (those running were killed), and no
-    # library was kept
-    assert len(calls) == 1
-    assert list(tmp_path.glob("*.so")) == []
+    assert len(calls) == 1  # stopped after the compile, nothing compiled after it
 
 
 def test_a_cached_unit_string_spares_pint_in_a_new_process(tmp_path):
