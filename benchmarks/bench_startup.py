@@ -4,7 +4,8 @@
 
 * ``fchv --version`` and ``fchv --help``;
 * import + build + first NEDC simulation with the model cache off (flattening and
-  compilation in the process) and with a warm cache (``fchv_dae.core.model_cache``).
+  compilation in the process) and with a warm cache (``fchv_dae.core.model_cache``),
+  through the API (a script's ``fd.simulate``) and through ``fchv simulate``.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def main(argv=None) -> int:
             "fchv --help": (["-m", "fchv_dae.cli", "--help"], env),
             "first NEDC, no cache": (["-c", FIRST_RUN], dict(env, FCHV_DAE_CACHE="off")),
             "first NEDC, warm cache": (["-c", FIRST_RUN], dict(env, FCHV_DAE_CACHE=cache)),
+            "fchv simulate NEDC, warm": (["-m", "fchv_dae.cli", "simulate", "--cycle", "NEDC",
+                                          "-q"], dict(env, FCHV_DAE_CACHE=cache)),
         }
         run(["-c", FIRST_RUN], dict(env, FCHV_DAE_CACHE=cache))  # fills the cache
         times = {k: [] for k in cases}

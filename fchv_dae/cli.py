@@ -502,5 +502,20 @@ def main(argv=None) -> int:
         _QUIET = False
 
 
+def run() -> None:
+    """The ``fchv`` command: :func:`main`, then exit with its code. Before the
+    interpreter shuts down, the objects left are frozen out of the cyclic garbage
+    collector (:func:`gc.freeze`): its final passes over the sympy, xarray and CasADi
+    objects of a run took 0.3 s of every command that simulates (fresh process that
+    imports the simulation stack: exit 0.30 -> 0.04 s). Results are written and
+    closed before this point; what is still referenced is left to the operating
+    system, as at any exit."""
+    code = main()
+    import gc
+
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

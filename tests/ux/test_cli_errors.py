@@ -69,3 +69,19 @@ def test_for_cli_rewrites_python_arguments():
     assert cli.for_cli("output_step = -1 must be a positive number of seconds") == \
         "--step -1 must be a positive number of seconds"
     assert "drop --speed-unit" in cli.for_cli("contradicts it; drop speed_unit or rename")
+
+
+def test_the_command_exits_with_the_code_of_main(tmp_path):
+    # `fchv` (cli.run) exits with main's code after freezing the garbage collector for
+    # a fast shutdown: an error is still code 2 and one line, a success 0 with its output
+    import subprocess
+    import sys
+
+    def fchv(*argv):
+        return subprocess.run([sys.executable, "-m", "fchv_dae.cli", *argv], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=300)
+
+    bad = fchv("simulate", "--cycle", "no-such-cycle")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    ok = fchv("simulate", "--cycle", "ECE15", "--out", "e.nc", "-q")
+    assert ok.returncode == 0 and (tmp_path / "e.nc").stat().st_size > 0, ok.stderr
