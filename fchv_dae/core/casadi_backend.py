@@ -416,13 +416,13 @@ class CompiledModel:
 
     def _compile_integrators(self, k: int) -> None:
         """Compile the integrators to C, every size a run uses in one library (1 output
-        point, and :data:`GRID_SIZES` when ``options.chunk`` > 1: a vehicle run uses
+        point, and the :data:`GRID_SIZES` up to ``options.chunk``: a vehicle run uses
         them all), kept beside the cache entry (:func:`fchv_dae.core.codegen.
         compiled_library`); left to the virtual machine when that fails."""
         from . import model_cache
         from .codegen import compiled_library
 
-        sizes = sorted({k, 1, *(GRID_SIZES if self.options.chunk > 1 else ())})
+        sizes = sorted({k, 1, *(g for g in GRID_SIZES if g <= self.options.chunk)})
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
         tag = "dae" + "-".join(map(str, sizes))

@@ -194,3 +194,14 @@ def test_a_cache_path_that_is_a_file_still_compiles(tmp_path, monkeypatch):
     assert m._integrator(1).f.class_name() == "External"
     assert blocker.read_text() == "not a folder"
     np.testing.assert_allclose(ds["event_time"].values, _hyst_event_times(), atol=1e-8)
+
+
+@needs_cc
+def test_the_library_holds_the_sizes_the_chunk_allows(tmp_path, monkeypatch):
+    # chunk = 4: grid calls of 4 and 2 points, never 8 or 16, so those are not compiled
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True, chunk=4))
+    m.simulate(np.linspace(0, 1, 101))
+    (lib,) = tmp_path.glob(f"{m._cache_key}-dae*.so")
+    assert lib.name.startswith(f"{m._cache_key}-dae1-2-4-")
+    assert set(m._integrators) <= {1, 2, 4}
