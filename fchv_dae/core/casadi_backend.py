@@ -429,8 +429,9 @@ class CompiledModel:
         funcs = [(f"dae{n}", lambda n=n: self._build_integrator(n)) for n in sizes]
         for n, C in zip(sizes, compiled_library(funcs, folder, f"{key}-{tag}" if key else tag),
                         strict=True):
-            if C is not None and n not in self._integrators:
-                self._integrators[n] = _Buffered(C)
+            if n not in self._integrators:  # (a size that did not compile: the VM, once)
+                self._integrators[n] = _Buffered(C if C is not None
+                                                 else self._build_integrator(n))
 
     def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
@@ -644,26 +645,34 @@ class CompiledModel:
         G = fn(X.ravel(order="F"), Z.ravel(order="F"), p, d, U.ravel(order="F"), du, ts)[0]
         return G.reshape(k, -1).T
 
-    def _uniform_runs(self, tout) -> np.ndarray:
+    def _uniform_runs(self, tout) -> tuple[np.ndarray, np.ndarray]:
         """For each output index ``j >= 1``: how many output times from ``tout[j]`` on
         (at most ``options.chunk``) continue the spacing ``tout[j] - tout[j-1]`` from
-        ``tout[j-1]``, to 1e-12 of the last time (computed once per run)."""
+        ``tout[j-1]`` to within 1e-12 of the largest time in magnitude (no segment end is
+        larger), and the largest deviation from the spacing within that run (computed
+        once per run, two numbers per output time)."""
         n, c = len(tout), self.options.chunk
-        eps = 1e-12 * max(1.0, abs(float(tout[-1])))
-        runs = np.zeros(n, dtype=int)
+        eps = 1e-12 * max(1.0, float(np.max(np.abs(tout))))
+        runs, dev_max = np.zeros(n, dtype=int), np.zeros(n)
         base, dt, ok = tout[:-1], np.diff(tout), np.ones(n - 1, dtype=bool)
         for i in range(min(c, n - 1)):  # does tout[j + i] continue the spacing?
             m = n - 1 - i  # the j whose point j + i exists
-            ok[:m] &= np.abs(tout[1 + i:] - base[:m] - dt[:m] * (i + 1)) <= eps
+            dev = np.abs(tout[1 + i:] - base[:m] - dt[:m] * (i + 1))
+            ok[:m] &= dev <= eps
             ok[m:] = False
+            dev_max[1:1 + m] = np.where(ok[:m], np.maximum(dev_max[1:1 + m], dev),
+                                        dev_max[1:1 + m])
             runs[1:] += ok
-        return runs
+        return runs, dev_max
 
     def _uniform_ahead(self, tout, j, tc, b, runs):
         """How many output times from ``tout[j]`` on are equally spaced after ``tc``
         and inside ``(tc, b]`` (at most ``options.chunk``; the largest of
-        :data:`GRID_SIZES` that fits, 0 for none), and their spacing. ``runs``: from
-        :meth:`_uniform_runs`, which answers at once when ``tc`` is an output time."""
+        :data:`GRID_SIZES` that fits, 0 for none), and their spacing, the spacing held
+        to within 1e-12 of ``b``. ``runs``: from :meth:`_uniform_runs`, which answers at
+        once when ``tc`` is an output time and its run keeps within that tolerance too
+        (then the first point past the run, off by more than the looser one, is off by
+        more than this one: the same answer as the direct check)."""
         o = self.options
         eps = 1e-12 * max(1.0, abs(b))
         if j + 1 >= len(tout) or tout[j + 1] > b + eps:  # (cheap exit: not two output times)
@@ -671,9 +680,9 @@ class CompiledModel:
         dt = tout[j] - tc
         if not 0 < dt <= o.max_segment:
             return 0, 0.0
-        if tc == tout[j - 1]:
-            k = min(int(runs[j]), int(np.searchsorted(tout, b + eps, side="right")) - j)
-        else:  # after an event: the spacing from tc is another one
+        if tc == tout[j - 1] and runs[1][j] <= eps:
+            k = min(int(runs[0][j]), int(np.searchsorted(tout, b + eps, side="right")) - j)
+        else:  # after an event (the spacing from tc is another one), or a tighter b
             ahead = tout[j:j + o.chunk]
             ok = (ahead <= b + eps) & (np.abs(ahead - tc - dt * np.arange(1, len(ahead) + 1))
                                        <= eps)

@@ -13,7 +13,7 @@ compile times of five separate libraries one after the other): ``-O1`` 6.1 s,
 ``-O2`` 8.5 s with NEDC 4.5 % and UDDS 5.5 % faster, ``-O3`` 11.7 s with NEDC 3.4 %
 and UDDS 6.7 % faster (an earlier measure of the calls alone: ``-O0`` 1.8x slower
 than ``-O1``). The five integrators share their DAE functions: as one library at
-``-O2`` they compile in 2.4 s. ``-march=native`` is not used: a cache folder shared
+``-O2`` they compile in 1.7-2.4 s. ``-march=native`` is not used: a cache folder shared
 by machines of different CPUs would load a library that stops the process with
 SIGILL.
 
@@ -74,8 +74,8 @@ def compiled_library(funcs: list[tuple[str, Callable[[], ca.Function]]], folder:
                      tag: str) -> list[ca.Function | None]:
     """:func:`compiled` for several ``(name, build)`` in one library ``<tag>``: their
     common parts are generated and compiled once (the paper vehicle's five
-    integrators at ``-O2``: one library of 355 kB compiled in 2.4 s, against five of
-    125 kB in 1.5 s each). All None when it cannot be compiled."""
+    integrators at ``-O2``: one C source of 355 kB, compiled in 1.7-2.4 s, against five
+    of 125 kB in 1.5 s each). All None when it cannot be compiled."""
     names = [n for n, _ in funcs]
     lib = _load(folder, tag)
     if lib is not None:

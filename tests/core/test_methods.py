@@ -205,3 +205,23 @@ def test_the_library_holds_the_sizes_the_chunk_allows(tmp_path, monkeypatch):
     (lib,) = tmp_path.glob(f"{m._cache_key}-dae*.so")
     assert lib.name.startswith(f"{m._cache_key}-dae1-2-4-")
     assert set(m._integrators) <= {1, 2, 4}
+
+
+def test_a_failed_compile_is_not_repeated_for_each_size(tmp_path, monkeypatch):
+    # the library of every size failed once: each size runs on the virtual machine,
+    # without the generation and the compile being tried again at its first use
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    monkeypatch.setattr(codegen, "compiler", lambda: "cc")
+    calls = []
+
+    def failing(*a, **k):
+        calls.append(a)
+        return subprocess.CompletedProcess(a, 1, "", "error: no compiler here")
+
+    monkeypatch.setattr(codegen.subprocess, "run", failing)
+    m = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
+    ds = m.simulate(np.linspace(0, 1, 101))
+    assert len(calls) == 1
+    assert {F.f.class_name() for F in m._integrators.values()} == {"Rosenbrock"}
+    assert len(m._integrators) > 1  # (grid calls of several sizes ran)
+    np.testing.assert_allclose(ds["event_time"].values, _hyst_event_times(), atol=1e-8)

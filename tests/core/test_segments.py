@@ -134,7 +134,8 @@ def test_linear_input_guard_fires_once():
 def test_uniform_runs_choose_the_same_calls_as_the_direct_check():
     # the run lengths computed once per run answer _uniform_ahead for an output time;
     # they must give the grid call the direct check of the next times gives, on grids
-    # with uniform stretches of several spacings, gaps, and points off the spacing
+    # with uniform stretches of several spacings, gaps, points off the spacing by
+    # about the tolerance, negative times, and segment ends between output times
     from fchv_dae.core.casadi_backend import GRID_SIZES
 
     m = probe([0.0, 1.0], [0.0, 1.0])
@@ -144,11 +145,12 @@ def test_uniform_runs_choose_the_same_calls_as_the_direct_check():
         dt, n = rng.choice([0.1, 0.25, 1.0, 0.37]), int(rng.integers(1, 30))
         pieces.append(t + dt * np.arange(1, n + 1))
         t = pieces[-1][-1] + (rng.random() if rng.random() < 0.3 else 0.0)
-    tout = np.concatenate([[0.0], *pieces])
-    tout = tout[np.concatenate([[True], np.diff(tout) > 0])]
-    runs = m._uniform_runs(tout)
+    grid = np.concatenate([[0.0], *pieces])
+    grid = grid[np.concatenate([[True], np.diff(grid) > 0])]
+    nudged = grid.copy()
+    nudged[5::7] += 5e-12 * rng.choice([-1.0, 1.0], len(nudged[5::7]))  # ~ the tolerance
 
-    def direct(j, tc, b):
+    def direct(tout, j, tc, b):
         eps = 1e-12 * max(1.0, abs(b))
         ahead = tout[j:j + m.options.chunk]
         dt = ahead[0] - tc
@@ -160,10 +162,13 @@ def test_uniform_runs_choose_the_same_calls_as_the_direct_check():
         return max((g for g in GRID_SIZES if g <= k), default=0), dt
 
     checked = 0
-    for j in range(1, len(tout)):
-        for b in (tout[-1], tout[min(j + 5, len(tout) - 1)], tout[j] + 0.5):
-            got = m._uniform_ahead(tout, j, tout[j - 1], b, runs)
-            want = direct(j, tout[j - 1], b)
-            assert got[0] == want[0] and (got[0] == 0 or got[1] == want[1]), (j, b)
-            checked += got[0] > 0
-    assert checked > 100  # (most of the choices are grid calls)
+    for tout in (grid, grid + 1e4, grid - 5000.0, nudged, nudged + 1e4):
+        runs = m._uniform_runs(tout)
+        for j in range(1, len(tout)):
+            for b in (tout[-1], tout[min(j + 5, len(tout) - 1)], tout[j] + 0.5,
+                      tout[j] + 0.05):
+                got = m._uniform_ahead(tout, j, tout[j - 1], b, runs)
+                want = direct(tout, j, tout[j - 1], b)
+                assert got[0] == want[0] and (got[0] == 0 or got[1] == want[1]), (j, b)
+                checked += got[0] > 0
+    assert checked > 500  # (most of the choices are grid calls)
