@@ -82,6 +82,19 @@ def _worker_init(parent: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
+def _start_method() -> Any:
+    """``fork`` on Linux, whatever the interpreter's default (Python 3.14 made it
+    ``forkserver`` there): a forked worker inherits the study's imports and model, and
+    its parent is the study, which :func:`_worker_init` requires (under ``forkserver``
+    the parent is the fork server, and every worker exited at once: each evaluation was
+    lost). Elsewhere the default (``spawn`` on macOS and Windows: there the parent is the
+    study too)."""
+    import multiprocessing
+    import sys
+
+    return multiprocessing.get_context("fork") if sys.platform.startswith("linux") else None
+
+
 def _import_what_workers_share() -> None:
     """Import, before the workers are forked, what each would import on its own: xarray
     looks for the duck-array libraries it knows (dask.array when Dask is installed,
@@ -118,7 +131,8 @@ def executor(workers: int = 1, scheduler: str | None = None, client: Any = None
         yield InlineExecutor()
         return
     _import_what_workers_share()
-    pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(workers, mp_context=_start_method(), initializer=_worker_init,
+                               initargs=(os.getpid(),))
     try:
         yield pool
     finally:

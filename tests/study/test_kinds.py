@@ -156,3 +156,32 @@ def test_workers_inherit_what_xarray_imports_for_a_first_variable(tmp_path):
     ds = run_study(study, tmp_path / "w.nc", workers=2, evaluate=fakes.bowl_counting_imports)
     assert (ds["status"].values == "ok").all()
     assert ds["new_modules"].values.max() == 0
+
+
+@pytest.mark.parametrize("method", ["forkserver", "spawn"])
+def test_a_pool_study_runs_whatever_the_default_start_method(tmp_path, method):
+    # Python 3.14 made "forkserver" the default on Linux; the workers required the study
+    # as their parent and all exited at once there (every evaluation lost)
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    code = ("import multiprocessing as mp, sys\n"
+            f"sys.path[:0] = [{str(here)!r}]\n"
+            "if __name__ == '__main__':\n"
+            f"    mp.set_start_method({method!r})\n"
+            "    import fakes\n"
+            "    from conftest import tiny\n"
+            "    from pathlib import Path\n"
+            "    from fchv_dae.study import Study, run_study\n"
+            f"    d = Path({str(tmp_path)!r})\n"
+            "    ds = run_study(Study.from_toml(tiny(d, rounds=1)), d / 'p.nc', workers=2,\n"
+            "                   evaluate=fakes.bowl)\n"
+            "    print((ds['status'].values == 'ok').all(), ds.sizes['eval'])\n")
+    (tmp_path / "run.py").write_text(code)
+    out = subprocess.run([sys.executable, str(tmp_path / "run.py")], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    ok, n = out.stdout.split()
+    assert ok == "True" and int(n) > 10
