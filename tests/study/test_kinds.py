@@ -185,3 +185,17 @@ def test_a_pool_study_runs_whatever_the_default_start_method(tmp_path, method):
     assert out.returncode == 0, out.stderr[-2000:]
     ok, n = out.stdout.split()
     assert ok == "True" and int(n) > 10
+
+
+def test_the_default_evaluator_gives_the_metrics_of_a_full_run():
+    # it keeps only the variables the metrics read; every metric must be the same
+    import numbers
+
+    import fchv_dae as fd
+    from fchv_dae.study.execute import simulate_metrics, vehicle_model
+
+    p = {"battery.soc0": 0.7, "hcu.p_threshold": 5000.0}
+    got = simulate_metrics(p, "ECE15", "paper_fchv", None)
+    ds = fd.simulate(vehicle_model("paper_fchv", None), "ECE15", p)
+    full = {k: float(v) for k, v in ds.attrs.items() if isinstance(v, numbers.Real)}
+    assert got == full and len(got) > 30
