@@ -362,6 +362,9 @@ class CompiledModel:
         """The integrators and the Newton solvers (CasADi plugins: rebuilt, not
         stored, by the disk cache; KINSOL cannot be deserialised)."""
         self._integrators: dict[int, _Buffered] = {}  # by number of output points
+        # the same integrators with the guards at their output points in one compiled
+        # call (:meth:`_step`); absent on the virtual machine
+        self._steppers: dict[int, _Buffered] = {}
         # IDACalcIC can fail its line search on an already consistent point; the
         # initial values handed to IDAS are always consistent (Newton solve after
         # each event, IDAS's own end values otherwise), so a second integrator that
@@ -382,7 +385,8 @@ class CompiledModel:
                                                "error_on_fail": True, "strategy": "linesearch",
                                                "disable_internal_warnings": True})
 
-    _PLUGINS = ("_integrators", "_integrator_noic", "_grid_guards", "_gc", "_actions",
+    _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
+                "_actions",
                 "_assign", "_init_newton", "_init_kinsol", "_out_maps")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
@@ -426,12 +430,54 @@ class CompiledModel:
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
         tag = "dae" + "-".join(map(str, sizes))
-        funcs = [(f"dae{n}", lambda n=n: self._build_integrator(n)) for n in sizes]
-        for n, C in zip(sizes, compiled_library(funcs, folder, f"{key}-{tag}" if key else tag),
-                        strict=True):
+        plain = {n: self._build_integrator(n) for n in sizes}  # (one object per size:
+        funcs = [(f"dae{n}", lambda n=n: plain[n]) for n in sizes] + [  # generated once)
+            (f"step{n}", lambda n=n: self._build_stepper(plain[n], n)) for n in sizes]
+        built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
+        for n, C, S in zip(sizes, built[:len(sizes)], built[len(sizes):], strict=True):
             if n not in self._integrators:  # (a size that did not compile: the VM, once)
-                self._integrators[n] = _Buffered(C if C is not None
-                                                 else self._build_integrator(n))
+                self._integrators[n] = _Buffered(C if C is not None else plain[n])
+            if S is not None:
+                self._steppers[n] = _Buffered(S)
+
+    def _build_stepper(self, integ: ca.Function, k: int) -> ca.Function:
+        """``integ`` (``k`` output points) and the guards at its points in one Function:
+        ``(x0 scaled, z0, P, U, T) -> (xf, zf, G)``, ``U`` and ``T`` the inputs and
+        times at the points (given, so that the guards see the numbers the event loop
+        uses), ``G`` the guards there (one call instead of two: 214 -> 197 us per UDDS
+        call)."""
+        nx, nz, nu = len(self.x_names), len(self.z_names), len(self.u_names)
+        npar, nd = len(self.p_names), len(self.d_names)
+        x0, z0 = ca.MX.sym("x0", nx), ca.MX.sym("z0", nz)
+        P = ca.MX.sym("P", npar + nd + 2 * nu + 2)
+        U, T = ca.MX.sym("U", nu, k), ca.MX.sym("T", 1, k)
+        r = integ(x0=x0, z0=z0, p=P)
+        X = r["xf"] * ca.repmat(ca.DM(self._x_scale), 1, k)
+        p, d, du = P[:npar], P[npar:npar + nd], P[npar + nd + nu:npar + nd + 2 * nu]
+        G = self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], [])(
+            X, r["zf"], p, d, U, du, T)
+        return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
+
+    def _step(self, k: int, xs, zz, P, U, T):
+        """The integrator of ``k`` points from the scaled state ``xs``: its flat results
+        ``xf, zf`` and the guards at the points (``U``, ``T``: their inputs and times),
+        through the compiled stepper when there is one, else the integrator and the
+        guards one after the other (the same numbers)."""
+        F = self._steppers.get(k)
+        if F is None and self.options.jit and self.options.method == "rosenbrock" \
+                and k not in self._integrators:
+            self._compile_integrators(k)
+            F = self._steppers.get(k)
+        if F is not None:
+            return F(xs, zz, P, np.ravel(U, order="F"), T)
+        xf, zf = self._integrator(k)(xs, zz, P)[:2]
+        n = len(self.x_names)
+        X = xf.reshape(k, n).T * self._x_scale[:, None]
+        Z = zf.reshape(k, -1).T if self.z_names else np.zeros((0, k))
+        npar, nd, nu = len(self.p_names), len(self.d_names), len(self.u_names)
+        G = self._guards_grid(X, Z, P[:npar], P[npar:npar + nd], np.reshape(U, (nu, k)),
+                              P[npar + nd + nu:npar + nd + 2 * nu], np.asarray(T, float))
+        return xf, zf, G.T.ravel()
 
     def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
@@ -604,12 +650,15 @@ class CompiledModel:
         raise cls(f"{msg}; mode {self._mode(d)}; suspicious variables: {bad}",
                   time=float(t), mode=self._mode(d), variables=bad)
 
-    def _integrate(self, x, zz, p, d, u0, du, t0, h):
+    def _integrate(self, x, zz, p, d, u0, du, t0, h, u1, t1):
+        """One integrator call over ``[t0, t0 + h]``: the state there and the guards at
+        its end (``u1``, ``t1``: the inputs and the time the event loop gives the end)."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
         sc = self._x_scale
+        g = None
         try:
             with solver_output():  # the solvers' own messages go to the fchv_dae.solver log
-                xf, zf = self._integrator(1)(x / sc, zz, P)[:2]
+                xf, zf, g = self._step(1, x / sc, zz, P, u1, [t1])
         except RuntimeError as exc:
             interrupts.check_failure(exc)
             if "IDACalcIC" not in str(exc):
@@ -621,18 +670,22 @@ class CompiledModel:
             with solver_output():
                 xf, zf = self._integrator_noic(x / sc, zz, P)[:2]
         interrupts.check()
-        return xf * sc, (zf if self.z_names else zz)
+        x1, zz1 = xf * sc, (zf if self.z_names else zz)
+        if g is None:
+            g = self._guards(x1, zz1, p, d, u1, du, t1)
+        return x1, zz1, g
 
-    def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k):
+    def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
-        points (``k`` in :data:`GRID_SIZES`)."""
+        points (``k`` in :data:`GRID_SIZES`) and the guards at them (``U``, ``ts``: their
+        inputs and times)."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
         with solver_output():
-            xf, zf = self._integrator(k)(x / self._x_scale, zz, P)[:2]
+            xf, zf, g = self._step(k, x / self._x_scale, zz, P, U, ts)
         interrupts.check()
         X = xf.reshape(k, len(x)).T * self._x_scale[:, None]
         Z = zf.reshape(k, len(zz)).T if self.z_names else np.zeros((0, k))
-        return X, Z
+        return X, Z, g.reshape(k, -1).T
 
     def _guards_grid(self, X, Z, p, d, U, du, ts):
         if not self.event_names:
@@ -825,16 +878,16 @@ class CompiledModel:
                     k, dt = (self._uniform_ahead(tout, j, tc, b, runs) if o.chunk > 1
                              else (0, 0.0))
                     if k >= 2:
+                        ts = tout[j:j + k]
+                        U = (u_a[:, None] + du[:, None] * (ts - a)[None, :] if nu
+                             else np.zeros((0, k)))
                         try:
-                            X, Z = self._integrate_grid(x, zz, p, d, uc, du, tc, k * dt, k)
+                            X, Z, G = self._integrate_grid(x, zz, p, d, uc, du, tc, k * dt, k,
+                                                           U, ts)
                         except RuntimeError as exc:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
                             k = 0  # retry this stretch one output step at a time
                     if k >= 2:
-                        ts = tout[j:j + k]
-                        U = (u_a[:, None] + du[:, None] * (ts - a)[None, :] if nu
-                             else np.zeros((0, k)))
-                        G = self._guards_grid(X, Z, p, d, U, du, ts)
                         i = self._first_crossing(g0, G, en)  # (k: no guard crossed)
                         if i:  # the points before the first crossing are kept
                             record_block(ts[:i], X[:, :i], Z[:, :i], d, U[:, :i], du)
@@ -850,8 +903,10 @@ class CompiledModel:
                     target = min(tout[j], b) if j < n_out else b
                     h = min(target - tc, o.max_segment)
                     while True:
+                        t1 = target if h == target - tc else tc + h
                         try:
-                            x1, zz1 = self._integrate(x, zz, p, d, uc, du, tc, h)
+                            x1, zz1, g1 = self._integrate(x, zz, p, d, uc, du, tc, h,
+                                                          u_at(t1), t1)
                             break
                         except RuntimeError as exc:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
@@ -863,8 +918,6 @@ class CompiledModel:
                                 continue
                             self._raise(f"{self._failed(exc)} on [{tc:.6g}, {tc + h:.6g}] s",
                                         tc, d, x, zz, p, uc, du)
-                    t1 = target if h == target - tc else tc + h
-                    g1 = self._guards(x1, zz1, p, d, u_at(t1), du, t1)
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
                         tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)
@@ -983,12 +1036,12 @@ class CompiledModel:
                 # keep trial points away from the ends so the bracket shrinks
                 m = min(max(m, a + 0.25 * tol), b - 0.25 * tol)
                 try:
-                    xm, zzm = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a, m - a)
+                    xm, zzm, gm_all = self._integrate(xa, zza, p, d, u_at(t0 + a), du, t0 + a,
+                                                      m - a, u_at(t0 + m), t0 + m)
                 except RuntimeError as exc:
                     self._raise(f"{self._failed(exc)} while locating event "
                                 f"{self.event_names[k]!r} on [{t0 + a:.9g}, {t0 + m:.9g}] s",
                                 t0 + a, d, xa, zza, p, u_at(t0 + a), du)
-                gm_all = self._guards(xm, zzm, p, d, u_at(t0 + m), du, t0 + m)
                 fm = s[k] * gm_all[k]
                 if fm > 0:
                     b, fb, xb, zzb, gb_all = m, fm, xm, zzm, gm_all
