@@ -12,7 +12,8 @@ serves every segment length; time-table inputs are linear on each segment
 changes, and the table's ends) is a segment boundary (a time event). Where the
 output times are uniform, one call returns up to ``SolverOptions.chunk`` of them
 (an integrator with an output grid of 16, 8, 4 or 2 points), and the guards are
-evaluated at every returned point in one mapped call; elsewhere one call
+evaluated at every returned point in one mapped call (in the integrator's own call
+where it is compiled: :meth:`CompiledModel._step`); elsewhere one call
 reaches the next output time or segment end. A failed call is retried at half
 length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
 caused is not retried, and interrupts are delivered between solver calls only

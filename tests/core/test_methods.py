@@ -79,7 +79,10 @@ def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkey
     cc = compile_model(hysteresis_circuit(), SolverOptions(jit=True))
     a, b = vm.simulate(t), cc.simulate(t)
     assert cc._integrator(1).f.class_name() == "External"  # really compiled C
-    assert vm._integrator(1).f.class_name() == "Rosenbrock"
+    # ... and the runs went through the compiled steppers (integrator and guards in one
+    # call); on the virtual machine the integrator and the guards one after the other
+    assert {F.f.class_name() for F in cc._steppers.values()} == {"External"}
+    assert vm._integrator(1).f.class_name() == "Rosenbrock" and not vm._steppers
     # the same arithmetic: the same numbers to the last bit
     np.testing.assert_array_equal(a["c.v"].values, b["c.v"].values)
     np.testing.assert_array_equal(a["event_time"].values, b["event_time"].values)
