@@ -653,7 +653,8 @@ class CompiledModel:
 
     def _integrate(self, x, zz, p, d, u0, du, t0, h, u1, t1):
         """One integrator call over ``[t0, t0 + h]``: the state there and the guards at
-        its end (``u1``, ``t1``: the inputs and the time the event loop gives the end)."""
+        its end (``u1``, ``t1``: the inputs and the time the event loop gives the end).
+        The guards are part of the call, so a failure in them counts as the step's."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
         sc = self._x_scale
         g = None
