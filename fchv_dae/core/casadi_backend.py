@@ -387,8 +387,7 @@ class CompiledModel:
                                                "disable_internal_warnings": True})
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
-                "_actions",
-                "_assign", "_init_newton", "_init_kinsol", "_out_maps")
+                "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
