@@ -13,7 +13,7 @@ changes, and the table's ends) is a segment boundary (a time event). Where the
 output times are uniform, one call returns up to ``SolverOptions.chunk`` of them
 (an integrator with an output grid of 16, 8, 4 or 2 points), and the guards are
 evaluated at every returned point in one mapped call (in the integrator's own call
-where it is compiled: :meth:`CompiledModel._step`); elsewhere one call
+where it is compiled: :meth:`CompiledModel._integrate_grid`); elsewhere one call
 reaches the next output time or segment end. A failed call is retried at half
 length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
 caused is not retried, and interrupts are delivered between solver calls only
@@ -364,7 +364,7 @@ class CompiledModel:
         stored, by the disk cache; KINSOL cannot be deserialised)."""
         self._integrators: dict[int, _Buffered] = {}  # by number of output points
         # the same integrators with the guards at their output points in one compiled
-        # call (:meth:`_step`); absent on the virtual machine
+        # call (:meth:`_integrate_grid`); absent on the virtual machine
         self._steppers: dict[int, _Buffered] = {}
         # IDACalcIC can fail its line search on an already consistent point; the
         # initial values handed to IDAS are always consistent (Newton solve after
@@ -430,13 +430,19 @@ class CompiledModel:
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
         tag = "dae" + "-".join(map(str, sizes))
-        plain = {n: self._build_integrator(n) for n in sizes}  # (one object per size:
-        funcs = [(f"dae{n}", lambda n=n: plain[n]) for n in sizes] + [  # generated once)
-            (f"step{n}", lambda n=n: self._build_stepper(plain[n], n)) for n in sizes]
+        plain: dict[int, ca.Function] = {}  # built only when generated or run on the VM
+
+        def integ(n: int) -> ca.Function:  # (one object per size, so its code is
+            if n not in plain:  # generated once for the integrator and its stepper)
+                plain[n] = self._build_integrator(n)
+            return plain[n]
+
+        funcs = [(f"dae{n}", lambda n=n: integ(n)) for n in sizes] + [
+            (f"step{n}", lambda n=n: self._build_stepper(integ(n), n)) for n in sizes]
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         for n, C, S in zip(sizes, built[:len(sizes)], built[len(sizes):], strict=True):
             if n not in self._integrators:  # (a size that did not compile: the VM, once)
-                self._integrators[n] = _Buffered(C if C is not None else plain[n])
+                self._integrators[n] = _Buffered(C if C is not None else integ(n))
             if S is not None:
                 self._steppers[n] = _Buffered(S)
 
@@ -454,30 +460,12 @@ class CompiledModel:
         r = integ(x0=x0, z0=z0, p=P)
         X = r["xf"] * ca.repmat(ca.DM(self._x_scale), 1, k)
         p, d, du = P[:npar], P[npar:npar + nd], P[npar + nd + nu:npar + nd + 2 * nu]
-        G = self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], [])(
-            X, r["zf"], p, d, U, du, T)
+        G = self._guard_map(k)(X, r["zf"], p, d, U, du, T)
         return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
 
-    def _step(self, k: int, xs, zz, P, U, T):
-        """The integrator of ``k`` points from the scaled state ``xs``: its flat results
-        ``xf, zf`` and the guards at the points (``U``, ``T``: their inputs and times),
-        through the compiled stepper when there is one, else the integrator and the
-        guards one after the other (the same numbers)."""
-        F = self._steppers.get(k)
-        if F is None and self.options.jit and self.options.method == "rosenbrock" \
-                and k not in self._integrators:
-            self._compile_integrators(k)
-            F = self._steppers.get(k)
-        if F is not None:
-            return F(xs, zz, P, np.ravel(U, order="F"), T)
-        xf, zf = self._integrator(k)(xs, zz, P)[:2]
-        n = len(self.x_names)
-        X = xf.reshape(k, n).T * self._x_scale[:, None]
-        Z = zf.reshape(k, -1).T if self.z_names else np.zeros((0, k))
-        npar, nd, nu = len(self.p_names), len(self.d_names), len(self.u_names)
-        G = self._guards_grid(X, Z, P[:npar], P[npar:npar + nd], np.reshape(U, (nu, k)),
-                              P[npar + nd + nu:npar + nd + 2 * nu], np.asarray(T, float))
-        return xf, zf, G.T.ravel()
+    def _guard_map(self, k: int) -> ca.Function:
+        """The guards at ``k`` points (``p``, ``d`` and ``du`` shared by the points)."""
+        return self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], [])
 
     def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
@@ -654,39 +642,49 @@ class CompiledModel:
         """One integrator call over ``[t0, t0 + h]``: the state there and the guards at
         its end (``u1``, ``t1``: the inputs and the time the event loop gives the end).
         The guards are part of the call, so a failure in them counts as the step's."""
-        P = np.concatenate([p, d, u0, du, [t0, h]])
-        sc = self._x_scale
-        g = None
         try:
-            with solver_output():  # the solvers' own messages go to the fchv_dae.solver log
-                xf, zf, g = self._step(1, x / sc, zz, P, u1, [t1])
+            X, Z, G = self._integrate_grid(x, zz, p, d, u0, du, t0, h, 1, u1, [t1])
+            return X[:, 0], (Z[:, 0] if self.z_names else zz), G[:, 0]
         except RuntimeError as exc:
             interrupts.check_failure(exc)
             if "IDACalcIC" not in str(exc):
                 raise
             solver_logger.debug("t = %.9g s: IDACalcIC failed (%s); step taken without it",
                                 t0, str(exc).splitlines()[-1])
-            if self._integrator_noic is None:
-                self._integrator_noic = _Buffered(self._build_integrator(1, calc_ic=False))
-            with solver_output():
-                xf, zf = self._integrator_noic(x / sc, zz, P)[:2]
+        if self._integrator_noic is None:
+            self._integrator_noic = _Buffered(self._build_integrator(1, calc_ic=False))
+        sc = self._x_scale
+        with solver_output():
+            xf, zf = self._integrator_noic(x / sc, zz, np.concatenate([p, d, u0, du,
+                                                                       [t0, h]]))[:2]
         interrupts.check()
         x1, zz1 = xf * sc, (zf if self.z_names else zz)
-        if g is None:
-            g = self._guards(x1, zz1, p, d, u1, du, t1)
-        return x1, zz1, g
+        return x1, zz1, self._guards(x1, zz1, p, d, u1, du, t1)
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
-        points (``k`` in :data:`GRID_SIZES`) and the guards at them (``U``, ``ts``: their
-        inputs and times)."""
+        points (1 or one of :data:`GRID_SIZES`): the states, the implicit unknowns and
+        the guards there, a column per point (``U``, ``ts``: the inputs and times the
+        event loop gives the points). Through the compiled stepper when there is one
+        (:meth:`_build_stepper`), else the integrator and then the guards (the same
+        numbers)."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
-        with solver_output():
-            xf, zf, g = self._step(k, x / self._x_scale, zz, P, U, ts)
+        xs, sc = x / self._x_scale, self._x_scale[:, None]
+        F = self._steppers.get(k)
+        if F is None:
+            integ = self._integrator(k)  # (compiles the library, steppers too, on first use)
+            F = self._steppers.get(k)
+        with solver_output():  # the solvers' own messages go to the fchv_dae.solver log
+            if F is not None:
+                xf, zf, g = F(xs, zz, P, np.ravel(U, order="F"), ts)
+            else:
+                (xf, zf), g = integ(xs, zz, P)[:2], None
         interrupts.check()
-        X = xf.reshape(k, len(x)).T * self._x_scale[:, None]
+        X = xf.reshape(k, len(x)).T * sc
         Z = zf.reshape(k, len(zz)).T if self.z_names else np.zeros((0, k))
-        return X, Z, g.reshape(k, -1).T
+        G = (self._guards_grid(X, Z, p, d, np.reshape(U, (-1, k)), du, np.asarray(ts, float))
+             if g is None else g.reshape(k, -1).T)
+        return X, Z, G
 
     def _guards_grid(self, X, Z, p, d, U, du, ts):
         if not self.event_names:
@@ -694,8 +692,7 @@ class CompiledModel:
         k = X.shape[1]
         fn = self._grid_guards.get(k)
         if fn is None:
-            fn = self._grid_guards[k] = _Buffered(  # p, d and du shared by the k points
-                self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], []))
+            fn = self._grid_guards[k] = _Buffered(self._guard_map(k))
         G = fn(X.ravel(order="F"), Z.ravel(order="F"), p, d, U.ravel(order="F"), du, ts)[0]
         return G.reshape(k, -1).T
 
@@ -979,13 +976,18 @@ class CompiledModel:
     def _guards(self, x, zz, p, d, u, du, t):
         return self._guards_en(x, zz, p, d, u, du, t)[0]
 
+    def _crossing(self, g0, g1, en):
+        """Which enabled guards cross from ``g0`` to ``g1`` in their direction: not on
+        the firing side before, strictly on it after (``g0``, ``g1``: a vector, or a
+        column per point)."""
+        s = self.event_dir.reshape(-1, *[1] * (np.ndim(g1) - 1))
+        en = en.reshape(s.shape)
+        return en & (s * g0 <= 0) & (s * g1 > 0)
+
     def _crossed(self, g0, g1, en):
         if not g0.size:
             return np.zeros(0, dtype=int)
-        s = self.event_dir
-        # not on the firing side before, strictly on it after
-        mask = en & (s * g0 <= 0) & (s * g1 > 0)
-        return np.nonzero(mask)[0]
+        return np.nonzero(self._crossing(g0, g1, en))[0]
 
     def _first_crossing(self, g0, G, en) -> int:
         """The first column of ``G`` (the guards at successive points after the point
@@ -994,9 +996,8 @@ class CompiledModel:
         k = G.shape[1]
         if not g0.size:
             return k
-        s = self.event_dir[:, None]
         before = np.concatenate([g0[:, None], G[:, :-1]], axis=1)
-        hit = (en[:, None] & (s * before <= 0) & (s * G > 0)).any(axis=0)
+        hit = self._crossing(before, G, en).any(axis=0)
         return int(np.argmax(hit)) if hit.any() else k
 
     def _locate(self, cand, g0, x0, zz0, x1, zz1, p, d, u_at, du, t0, h, en):

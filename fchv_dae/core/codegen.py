@@ -1,10 +1,9 @@
 """C code of CasADi functions, compiled with the C compiler on the PATH.
 
-:func:`compiled` writes a Function as C (CasADi's ``CodeGenerator``), compiles it
-into a shared library with ``$CC`` or ``gcc`` (``-O2``) and loads it back
-(``casadi.external``); :func:`compiled_library` puts several Functions in one
-library. Without a compiler, or when compiling fails, it returns
-None and the caller keeps the CasADi virtual machine (same results, bit for bit
+:func:`compiled_library` writes Functions as C (CasADi's ``CodeGenerator``),
+compiles them into one shared library with ``$CC`` or ``gcc`` (``-O2``) and loads
+them back (``casadi.external``). Without a compiler, or when compiling fails, it gives
+None for each and the caller keeps the CasADi virtual machine (same results, bit for bit
 on the paper vehicle). A library compiled for a cached model is kept beside its
 cache entry (:mod:`fchv_dae.core.model_cache`), so a new process loads it in
 milliseconds instead of compiling again. Optimisation level, measured on the paper
@@ -62,18 +61,12 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def compiled(name: str, build, folder: Path | None, tag: str) -> ca.Function | None:
-    """The Function ``build()`` (named ``name``) as compiled C: loaded from
-    ``folder/<tag>-<sha256>.so`` when that library exists intact, else generated,
-    compiled and (when ``folder`` is given) stored there atomically; None when there
-    is no compiler or the compile fails."""
-    return compiled_library([(name, build)], folder, tag)[0]
-
-
 def compiled_library(funcs: list[tuple[str, Callable[[], ca.Function]]], folder: Path | None,
                      tag: str) -> list[ca.Function | None]:
-    """:func:`compiled` for several ``(name, build)`` in one library ``<tag>``: their
-    common parts are generated and compiled once (the paper vehicle's five
+    """The Functions ``build()`` (named ``name``) as compiled C, in one library: loaded
+    from ``folder/<tag>-<sha256>.so`` when that library exists intact and holds them,
+    else generated, compiled and (when ``folder`` is given) stored there atomically.
+    Their common parts are generated and compiled once (the paper vehicle's five
     integrators at ``-O2``: one C source of 355 kB, compiled in 1.7-2.4 s, against five
     of 125 kB in 1.5 s each). All None when it cannot be compiled."""
     names = [n for n, _ in funcs]
