@@ -1174,17 +1174,24 @@ def compile_model(system, options: SolverOptions | None = None) -> CompiledModel
     from . import model_cache
     from .flatten import flatten
 
-    options = options or SolverOptions()
-    key = model_cache.model_key(system, options)
-    model = model_cache.load(key) if key else None
-    if model is not None:
+    # Ctrl-C / SIGTERM while the model is built are delivered when it is built (or at
+    # the flattening's per-component checks), never inside the libraries the build
+    # runs: a KeyboardInterrupt raised in an import's weakref callback or a broad
+    # ``except`` there was lost, and a cold `fchv simulate` interrupted at 2.6 s went
+    # on to the end with exit code 0 (the same mechanism as a run's, :mod:`interrupts`)
+    with interrupts.deferred():
+        options = options or SolverOptions()
+        key = model_cache.model_key(system, options)
+        model = model_cache.load(key) if key else None
+        if model is not None:
+            return model
+        flat = system if isinstance(system, FlatSystem) else flatten(system)
+        interrupts.check()
+        model = CompiledModel(flat, options)
+        if key:
+            model._cache_key = key  # C libraries of its integrators are kept under it
+            model_cache.store(key, model)
         return model
-    flat = system if isinstance(system, FlatSystem) else flatten(system)
-    model = CompiledModel(flat, options)
-    if key:
-        model._cache_key = key  # C libraries of its integrators are kept under it
-        model_cache.store(key, model)
-    return model
 
 
 def cached_model(system, options: SolverOptions | None = None) -> CompiledModel:

@@ -30,6 +30,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import ConnectorError, ModelError, ParameterError
+from . import interrupts
 from .component import Component
 from .connectors import Connector
 from .events import Assign, When
@@ -363,6 +364,7 @@ def collect(system: Component) -> Collected:
         for con in comp.connectors().values():
             out.connectors[con.path] = con
             _declare_connector(out, comp, con)
+        interrupts.check()  # a signal deferred by compile_model stops the build here
         eqs = comp.equations()
         comp.check_equations(eqs)
         out.equations += [_equation(comp, eq, system.name) for eq in eqs]

@@ -196,3 +196,26 @@ def test_ignored_signal_stays_ignored():
         assert not interrupts.pending()
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+def test_a_signal_during_the_build_is_not_lost_in_a_library(monkeypatch, tmp_path):
+    # Ctrl-C while a model is flattened: a library that swallows exceptions where the
+    # KeyboardInterrupt lands (an import's weakref callback did: a cold `fchv simulate`
+    # then ran to the end with exit code 0) must not lose it
+    from fchv_dae.components.electrical import Resistor
+
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    real = Resistor.equations
+
+    def swallowing(self):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # (the signal's handler runs in here)
+        except BaseException:  # noqa: BLE001 - what the library does
+            pass
+        return real(self)
+
+    monkeypatch.setattr(Resistor, "equations", swallowing)
+    with pytest.raises(KeyboardInterrupt):
+        compile_model(_fold_circuit())
+    assert list(tmp_path.glob("*.pkl")) == []  # nothing half-built was kept
