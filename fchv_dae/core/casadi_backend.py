@@ -132,6 +132,14 @@ class SolverOptions:
 METHODS = ("rosenbrock", "idas")
 #: Output points per multi-point call (a run of k points is split into these).
 GRID_SIZES = (16, 8, 4, 2)
+#: Newton iterations of the one-call re-initialisation (:meth:`CompiledModel._build_settle`):
+#: from the point before the event or table kink, the paper vehicle's 3,107 solves on
+#: UDDS, NEDC, HWFET and US06 met :data:`NEWTON_ABSTOL` within 2 iterations in 21 %, 4 in
+#: 89 %, 5 in 99.7 %, 6 in all; a solve that does not is repeated by CasADi's Newton
+#: rootfinder (then KINSOL).
+NEWTON_ITERATIONS = 6
+#: Largest residual entry a consistent initialisation leaves (both solvers).
+NEWTON_ABSTOL = 1e-10
 
 
 class _Buffered:
@@ -317,6 +325,7 @@ class CompiledModel:
             if ev else ca.SX(0, 1)])
         self._gc_fun = ca.Function("guards_conds", [w], [ca.densify(ca.vertcat(
             self.guard_fun(*args), self.cond_fun(d, p)))])
+        self._settle_fun = self._build_settle(ns) if nz else None
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
@@ -374,12 +383,15 @@ class CompiledModel:
         self._grid_guards: dict[int, _Buffered] = {}
         self._out_maps: dict[int, _Buffered] = {}
         self._gc = _Buffered(self._gc_fun)
+        self._settle = _Buffered(self._settle_fun) if self._settle_fun is not None else None
+        self._library_tried = False  # (the C library: :meth:`_compile_library`)
         self._actions = [_Buffered(f) for f in self.action_funs]
         self._assign = _Buffered(self.assign_fun) if self.assign_fun is not None else None
         g = self._g_fun
         if g is not None:
             self._init_newton = _Buffered(ca.rootfinder("init", "newton", g,
-                                                        {"abstol": 1e-10, "max_iter": 100,
+                                                        {"abstol": NEWTON_ABSTOL,
+                                                         "max_iter": 100,
                                                          "error_on_fail": True}))
             self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
                                               {"abstol": 1e-10, "max_iter": 500,
@@ -387,7 +399,8 @@ class CompiledModel:
                                                "disable_internal_warnings": True})
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
-                "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps")
+                "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
+                "_library_tried")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -408,25 +421,29 @@ class CompiledModel:
     def _integrator(self, k: int) -> _Buffered:
         """The integrator over scaled time [0, 1] returning ``k`` equally spaced points
         (built on first use; compiled to C with the other sizes, see
-        :meth:`_compile_integrators`)."""
+        :meth:`_compile_library`)."""
         F = self._integrators.get(k)
         if F is None:
-            if self.options.jit and self.options.method == "rosenbrock":
-                self._compile_integrators(k)
+            self._compile_library()
             F = self._integrators.get(k)
             if F is None:
                 F = self._integrators[k] = _Buffered(self._build_integrator(k))
         return F
 
-    def _compile_integrators(self, k: int) -> None:
-        """Compile the integrators to C, every size a run uses in one library (1 output
-        point, and the :data:`GRID_SIZES` up to ``options.chunk``: a vehicle run uses
-        them all), kept beside the cache entry (:func:`fchv_dae.core.codegen.
-        compiled_library`); left to the virtual machine when that fails."""
+    def _compile_library(self) -> None:
+        """Compile the model's hot functions to C, once per process (a run starts here):
+        every integrator size a run uses (1 output point, and the :data:`GRID_SIZES` up
+        to ``options.chunk``: a vehicle run uses them all) with its stepper, the
+        re-initialisation and the guards, in one library kept beside the cache entry
+        (:func:`fchv_dae.core.codegen.compiled_library`); what does not compile stays on
+        the virtual machine."""
+        if self._library_tried or not (self.options.jit and self.options.method == "rosenbrock"):
+            return
+        self._library_tried = True
         from . import model_cache
         from .codegen import compiled_library
 
-        sizes = sorted({k, 1, *(g for g in GRID_SIZES if g <= self.options.chunk)})
+        sizes = sorted({1, *(g for g in GRID_SIZES if g <= self.options.chunk)})
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
         tag = "dae" + "-".join(map(str, sizes))
@@ -439,12 +456,39 @@ class CompiledModel:
 
         funcs = [(f"dae{n}", lambda n=n: integ(n)) for n in sizes] + [
             (f"step{n}", lambda n=n: self._build_stepper(integ(n), n)) for n in sizes]
+        funcs.append(("guards_conds", lambda: self._gc_fun))
+        if self._settle is not None:
+            funcs.append(("settle", lambda: self._settle_fun))
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
-        for n, C, S in zip(sizes, built[:len(sizes)], built[len(sizes):], strict=True):
+        n_s = len(sizes)
+        for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
             if n not in self._integrators:  # (a size that did not compile: the VM, once)
                 self._integrators[n] = _Buffered(C if C is not None else integ(n))
             if S is not None:
                 self._steppers[n] = _Buffered(S)
+        if built[2 * n_s] is not None:
+            self._gc = _Buffered(built[2 * n_s])
+        if self._settle is not None and built[-1] is not None:
+            self._settle = _Buffered(built[-1])
+
+    def _build_settle(self, ns: int) -> ca.Function:
+        """The consistent re-initialisation as one call: :data:`NEWTON_ITERATIONS`
+        Newton iterations on the implicit unknowns, unrolled (the paper vehicle's 7 x 7
+        Jacobian has 14 nonzeros), then the largest residual entry and the guards and
+        conditions at the result: ``(zz, [x, p, d, u, du, t]) -> (zz, F, [g; c])`` (the
+        residual ``F`` itself: CasADi's ``norm_inf`` of a NaN vector is 0).
+        In C 10 us a solve against CasADi's Newton rootfinder's 57 us (28 us on the
+        virtual machine), where the rootfinder cannot be generated as C: a UDDS run
+        re-initialises 1,300 times (each table kink, each event)."""
+        g = self._g_fun
+        zs, par = ca.SX.sym("z", g.nnz_in(0)), ca.SX.sym("par", g.nnz_in(1))
+        F = g(zs, par)
+        step = ca.Function("newton_step", [zs, par], [zs - ca.solve(ca.jacobian(F, zs), F)])
+        z = zs
+        for _ in range(NEWTON_ITERATIONS):
+            z = step(z, par)
+        gc = self._gc_fun(ca.vertcat(par[:ns], z, par[ns:]))
+        return ca.Function("settle", [zs, par], [z, g(z, par), gc])
 
     def _build_stepper(self, integ: ca.Function, k: int) -> ca.Function:
         """``integ`` (``k`` output points) and the guards at its points in one Function:
@@ -583,23 +627,53 @@ class CompiledModel:
         return tabs
 
     def _solve_alg(self, zz, x, p, d, u, du, t):
+        return self._settle_guards(zz, x, p, d, u, du, t)[0]
+
+    def _settle_guards(self, zz, x, p, d, u, du, t):
+        """Consistent implicit unknowns at ``(x, d, u, t)`` from the guess ``zz`` and,
+        when the one-call solve (:meth:`_build_settle`) met the tolerance, the guards and
+        enabled flags there (else None: the solvers' answer, the guards not evaluated)."""
         if not self.z_names:
-            return zz
+            return zz, None
         par = np.concatenate([x, p, d, u, du, [t]])
+        self._compile_library()
         try:
-            out = self._init_newton(zz, par)[0]
-            interrupts.check()
-            return out
+            z, res, gc = self._settle(zz, par)
         except RuntimeError as exc:
             interrupts.check_failure(exc)
-        try:
-            out = np.array(self._init_kinsol(zz, par)).ravel()
-            interrupts.check()
-            return out
-        except RuntimeError as exc:
-            interrupts.check_failure(exc)
-            self._raise(f"consistent initialisation failed at t = {t:.6g} s ({exc})",
-                        t, d, x, zz, p, u, du)
+            z = res = np.array([np.nan])
+        interrupts.check()
+        if np.all(np.abs(res) <= NEWTON_ABSTOL) and np.all(np.isfinite(z)):  # (NaN: False)
+            k = self._n_guards
+            return z, (gc[:k], gc[k:] > 0.5)
+        return self._solve_alg_rootfinders(zz, par, x, p, d, u, du, t), None
+
+    def _solve_alg_rootfinders(self, zz, par, x, p, d, u, du, t):
+        """CasADi's Newton rootfinder, then KINSOL's line search. The Newton solver
+        returns NaN without an error when its Jacobian is singular at the guess (a
+        bilinear ``v*i = P`` from ``v = i = 0``): a result that is not finite goes on to
+        KINSOL, and one KINSOL cannot find is a SimulationError, never a NaN state.
+        Their console messages go to the ``fchv_dae.solver`` log."""
+        with solver_output():
+            try:
+                out = self._init_newton(zz, par)[0]
+                interrupts.check()
+                if np.all(np.isfinite(out)):
+                    return out
+                why = "Newton iterates not finite"
+            except RuntimeError as exc:
+                interrupts.check_failure(exc)
+                why = str(exc).splitlines()[-1] if str(exc) else "Newton failed"
+            try:
+                out = np.array(self._init_kinsol(zz, par)).ravel()
+                interrupts.check()
+                if np.all(np.isfinite(out)):
+                    return out
+            except RuntimeError as exc:
+                interrupts.check_failure(exc)
+                why = str(exc).splitlines()[-1] if str(exc) else why
+        self._raise(f"consistent initialisation failed at t = {t:.6g} s ({why})",
+                    t, d, x, zz, p, u, du)
 
     def _failed(self, exc) -> str:
         """What the integrator's failure says, in one phrase."""
@@ -1090,10 +1164,10 @@ class CompiledModel:
         the new point when nothing fired (else None)."""
         if g_old is None:
             g_old = self._guards(x, zz, p, d, u, du_old, te)
-        zz = self._solve_alg(zz, x, p, d, u, du_new, te)
+        zz, known = self._settle_guards(zz, x, p, d, u, du_new, te)
         if not self.event_names:
             return x, zz, d, None
-        g_new, en = self._guards_en(x, zz, p, d, u, du_new, te)
+        g_new, en = known or self._guards_en(x, zz, p, d, u, du_new, te)
         fired = list(self._crossed(g_old, g_new, en))
         if fired:
             x, zz, d = self._fire(fired, te, x, zz, p, d, u, du_new, log)
