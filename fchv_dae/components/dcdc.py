@@ -36,7 +36,10 @@ class _TwoSided(Component):
     v_low = Variable(200.0, "V", "low-side voltage")
     i_low = Variable(0.0, "A", "low-side current (into the converter)")
     v_high = Variable(500.0, "V", "high-side voltage")
-    i_high = Variable(0.0, "A", "high-side current (out of the converter, into the bus)")
+    # nominal: choice, the order of a converter's bus current on the packaged cycles
+    # (RMS 7-17 A), the scale of its absolute tolerance (as the battery's current)
+    i_high = Variable(0.0, "A", "high-side current (out of the converter, into the bus)",
+                      nominal=20.0)
     p_low = Variable(0.0, "W", "low-side power (into the converter)")
     p_high = Variable(0.0, "W", "high-side power (out to the bus)")
     p_loss = Variable(0.0, "W", "conversion loss p_low - p_high")

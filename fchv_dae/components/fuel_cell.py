@@ -154,8 +154,11 @@ class FuelCellStack(Component):
     s_i0 = Constant(1.0, "J", "dimensional scale of the empirical i0 formula (choice: "
                     "1 J keeps the generic model's value)")
 
-    i = Variable(0.0, "A", "stack current delivered", role="i_fc")
-    v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc")
+    # nominals of i and v: choice, their order on the packaged cycles (i up to 225 A,
+    # RMS 40-120 A; v 94-117 V), the scale of their absolute tolerance (as the
+    # battery's)
+    i = Variable(0.0, "A", "stack current delivered", role="i_fc", nominal=100.0)
+    v = Variable(65.0, "V", "stack voltage V_fc", role="v_fc", nominal=100.0)
     # nominal: choice, the order of the paper stack's activation voltage (N A ln(i/i0)
     # = 17 V at the nominal current)
     v_act = Variable(0.0, "V", "activation voltage (first-order lag, Td/3)", nominal=10.0)

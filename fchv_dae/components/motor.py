@@ -79,7 +79,9 @@ class PMSM(Component):
     p_loss = Variable(0.0, "W", "machine and inverter losses")
     p_elec = Variable(0.0, "W", "electrical power from the bus", role="p_motor")
     v_dc = Variable(500.0, "V", "DC voltage")
-    i_dc = Variable(0.0, "A", "DC current drawn")
+    # nominal: choice, the order of the bus current on the packaged cycles (RMS 8-23 A),
+    # the scale of its absolute tolerance (as the battery's current)
+    i_dc = Variable(0.0, "A", "DC current drawn", nominal=20.0)
     e_loss = Variable(0.0, "J", "loss energy", energy="loss")
 
     def equations(self):

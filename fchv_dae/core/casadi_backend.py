@@ -79,10 +79,12 @@ class SolverOptions:
     abstol, reltol : local error tolerances (a state with a declared ``nominal``
         gets the absolute tolerance ``max(abstol, reltol * nominal)``: IDAS's
         per-component tolerance, or a scaling of that state for the Rosenbrock
-        method). Every segment is a fresh start, so the global error grows with
-        the number of segments; the default 1e-10 keeps a 500-segment RC
+        method; an implicit unknown with one too under the Rosenbrock method, whose
+        error test includes them). Every segment is a fresh start, so the global error
+        grows with the number of segments; the default 1e-10 keeps a 500-segment RC
         transient within 2e-7 V of the exact solution. Under IDAS, algebraic
-        variables are left out of the error test (``suppress_algebraic``).
+        variables are left out of the error test (``suppress_algebraic``) and solved
+        again at its output points.
     jit : compile the Rosenbrock integrators to C (CasADi's code generation,
         :mod:`fchv_dae.core.codegen`) with the C compiler on the ``PATH`` (``$CC``,
         ``gcc`` or ``cc``) when there is one; without a compiler, or when compiling
@@ -272,12 +274,24 @@ class CompiledModel:
         # xs the tolerance abstol and x the tolerance abstol_i
         self._x_scale = (self.abstol_states / o.abstol if o.method == "rosenbrock"
                          else np.ones(ns))
+        # the implicit unknowns the same way for the Rosenbrock method, whose error test
+        # includes them (bus currents crossing zero held to 1e-8 A: the paper vehicle
+        # took 7-8 % more step attempts per cycle than with reltol*nominal); IDAS leaves
+        # them out of its error test (suppress_algebraic)
+        self.abstol_implicit = np.array([
+            max(o.abstol, o.reltol * abs(nom)) if (nom := self._nominal(fs, n)) else o.abstol
+            for n in self.z_names])
+        self._z_scale = (self.abstol_implicit / o.abstol if o.method == "rosenbrock"
+                         else np.ones(nz))
         scaled = bool(np.any(self._x_scale != 1.0))
         xs = ca.SX.sym("xs", ns) if scaled else x
+        z_scaled = bool(np.any(self._z_scale != 1.0))
+        zs = ca.SX.sym("zs", nz) if z_scaled else zz
         # integrator in scaled time
         u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
         P = ca.vertcat(p, d, u0, du, t0, h)
-        sargs = (xs * ca.DM(self._x_scale) if scaled else x, zz, p, d, u0 + du * tau * h, du,
+        sargs = (xs * ca.DM(self._x_scale) if scaled else x,
+                 zs * ca.DM(self._z_scale) if z_scaled else zz, p, d, u0 + du * tau * h, du,
                  t0 + tau * h)
         ode = h * self.ode_fun(*sargs)
         ode = ode / ca.DM(self._x_scale) if scaled else ode
@@ -288,7 +302,7 @@ class CompiledModel:
         ode, alg = ca.cse([ode, alg])
         dae = {"x": xs, "p": P, "t": tau, "ode": ode}
         if nz:
-            dae.update({"z": zz, "alg": alg})
+            dae.update({"z": zs, "alg": alg})
         if o.method == "idas":
             iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps,
                      "calc_ic": True, "suppress_algebraic": True,
@@ -297,6 +311,9 @@ class CompiledModel:
                      # handled by the fallback in _integrate, and the message CasADi
                      # prints anyway goes to the fchv_dae.solver log
                      "disable_internal_warnings": True}
+            # the implicit unknowns keep abstol: they are out of IDAS's error test, and
+            # a looser weight only loosens its Newton iterations (a power load's voltage
+            # 7e-4 V off with reltol * nominal = 1e-6 V, tests/core/test_nominal.py)
             if np.any(self.abstol_states != o.abstol):
                 iopts["abstolv"] = [*map(float, self.abstol_states), *[o.abstol] * nz]
         else:
@@ -471,6 +488,13 @@ class CompiledModel:
         if self._settle is not None and built[-1] is not None:
             self._settle = _Buffered(built[-1])
 
+    @staticmethod
+    def _nominal(fs: FlatSystem, name: str) -> float | None:
+        """The declared nominal value of a variable (None: none, or a ``der(x)``
+        unknown, which has no declaration of its own)."""
+        info = fs.info.get(name)
+        return info.nominal if info is not None else None
+
     def _build_settle(self, ns: int) -> ca.Function:
         """The consistent re-initialisation as one call: :data:`NEWTON_ITERATIONS`
         Newton iterations on the implicit unknowns, unrolled (the paper vehicle's 7 x 7
@@ -492,7 +516,7 @@ class CompiledModel:
 
     def _build_stepper(self, integ: ca.Function, k: int) -> ca.Function:
         """``integ`` (``k`` output points) and the guards at its points in one Function:
-        ``(x0 scaled, z0, P, U, T) -> (xf, zf, G)``, ``U`` and ``T`` the inputs and
+        ``(x0, z0 scaled, P, U, T) -> (xf, zf scaled, G)``, ``U`` and ``T`` the inputs and
         times at the points (given, so that the guards see the numbers the event loop
         uses), ``G`` the guards there (one call instead of two: 214 -> 197 us per UDDS
         call)."""
@@ -503,8 +527,9 @@ class CompiledModel:
         U, T = ca.MX.sym("U", nu, k), ca.MX.sym("T", 1, k)
         r = integ(x0=x0, z0=z0, p=P)
         X = r["xf"] * ca.repmat(ca.DM(self._x_scale), 1, k)
+        Z = r["zf"] * ca.repmat(ca.DM(self._z_scale), 1, k) if nz else r["zf"]
         p, d, du = P[:npar], P[npar:npar + nd], P[npar + nd + nu:npar + nd + 2 * nu]
-        G = self._guard_map(k)(X, r["zf"], p, d, U, du, T)
+        G = self._guard_map(k)(X, Z, p, d, U, du, T)
         return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
 
     def _guard_map(self, k: int) -> ca.Function:
@@ -727,13 +752,24 @@ class CompiledModel:
                                 t0, str(exc).splitlines()[-1])
         if self._integrator_noic is None:
             self._integrator_noic = _Buffered(self._build_integrator(1, calc_ic=False))
-        sc = self._x_scale
+        sc, zc = self._x_scale, self._z_scale
         with solver_output():
-            xf, zf = self._integrator_noic(x / sc, zz, np.concatenate([p, d, u0, du,
-                                                                       [t0, h]]))[:2]
+            xf, zf = self._integrator_noic(x / sc, zz / zc, np.concatenate([p, d, u0, du,
+                                                                            [t0, h]]))[:2]
         interrupts.check()
-        x1, zz1 = xf * sc, (zf if self.z_names else zz)
+        x1, zz1 = xf * sc, (zf * zc if self.z_names else zz)
+        if self.z_names:
+            zz1 = self._idas_consistent(x1[:, None], zz1[:, None], p, d, np.reshape(u1, (-1, 1)),
+                                        du, [t1])[:, 0]
         return x1, zz1, self._guards(x1, zz1, p, d, u1, du, t1)
+
+    def _idas_consistent(self, X, Z, p, d, U, du, ts):
+        """The implicit unknowns re-solved at IDAS's output points. IDAS returns them
+        from its interpolating polynomial, which its error test does not cover
+        (``suppress_algebraic``): a constant-power load's voltage came back 1.5e-3 V off
+        at reltol 1e-8 (tests/core/test_nominal.py)."""
+        return np.column_stack([self._solve_alg(Z[:, j], X[:, j], p, d, U[:, j], du, ts[j])
+                                for j in range(X.shape[1])])
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
@@ -744,18 +780,22 @@ class CompiledModel:
         numbers)."""
         P = np.concatenate([p, d, u0, du, [t0, h]])
         xs, sc = x / self._x_scale, self._x_scale[:, None]
+        zs = zz / self._z_scale
         F = self._steppers.get(k)
         if F is None:
             integ = self._integrator(k)  # (compiles the library, steppers too, on first use)
             F = self._steppers.get(k)
         with solver_output():  # the solvers' own messages go to the fchv_dae.solver log
             if F is not None:
-                xf, zf, g = F(xs, zz, P, np.ravel(U, order="F"), ts)
+                xf, zf, g = F(xs, zs, P, np.ravel(U, order="F"), ts)
             else:
-                (xf, zf), g = integ(xs, zz, P)[:2], None
+                (xf, zf), g = integ(xs, zs, P)[:2], None
         interrupts.check()
         X = xf.reshape(k, len(x)).T * sc
-        Z = zf.reshape(k, len(zz)).T if self.z_names else np.zeros((0, k))
+        Z = (zf.reshape(k, len(zz)).T * self._z_scale[:, None] if self.z_names
+             else np.zeros((0, k)))
+        if self.options.method == "idas" and self.z_names:
+            Z = self._idas_consistent(X, Z, p, d, np.reshape(U, (-1, k)), du, ts)
         G = (self._guards_grid(X, Z, p, d, np.reshape(U, (-1, k)), du, np.asarray(ts, float))
              if g is None else g.reshape(k, -1).T)
         return X, Z, G

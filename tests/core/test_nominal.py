@@ -1,4 +1,5 @@
-"""Per-state absolute tolerances from declared nominal values (Variable(nominal=...))."""
+"""Per-variable absolute tolerances from declared nominal values (Variable(nominal=...)):
+states and implicit unknowns."""
 
 import numpy as np
 import pytest
@@ -6,6 +7,8 @@ import pytest
 from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
 from fchv_dae.core import SolverOptions, System, Variable, compile_model
 from fchv_dae.core.casadi_backend import METHODS
+
+from .test_retry import PowerLoad
 
 
 class NominalCapacitor(Capacitor):
@@ -40,3 +43,37 @@ def test_nominal_sets_the_state_abstol_and_keeps_the_answer(method):
     # reltol * nominal = 1e-6 V per step: the transient stays within 1e-5 V (and a
     # scaling not undone would be off by a factor 1e6)
     np.testing.assert_allclose(nom.simulate(t)["c.v"].values, exact, atol=1e-5)
+
+
+class NominalPowerLoad(PowerLoad):
+    """The constant-power load with its voltage declared with a typical size of 100 V."""
+
+    v = Variable(10.0, "V", "voltage drop p - n (start: the no-load voltage)", nominal=100.0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_nominal_sets_an_implicit_unknowns_abstol_and_keeps_the_answer(method):
+    # v*i = P behind 10 V and 1 ohm: the load voltage is an implicit unknown, the
+    # high root of v^2 - 10 v + P = 0 as P ramps 1 -> 16 W (no event: the switch is at 20 W)
+    opts = SolverOptions(method=method, reltol=1e-8, abstol=1e-12)
+    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=NominalPowerLoad(),
+               gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.load.p)
+    s.connect(s.load.n, s.src.n, s.gnd.p)
+    s.load.set_table("p_ref", [0.0, 1.0], [1.0, 16.0])
+    m = compile_model(s, opts)
+    k = m.z_names.index("load.v")
+    np.testing.assert_allclose(m.abstol_implicit[k], 1e-8 * 100.0)
+    assert sorted(set(np.delete(m.abstol_implicit, k))) == [1e-12]
+    if method == "rosenbrock":  # integrated scaled by abstol_i/abstol, like a state
+        np.testing.assert_allclose(m._z_scale[k], 1e-6 / 1e-12)
+    else:  # IDAS: out of its error test; abstol for its Newton iterations
+        assert "abstolv" not in m._iopts
+    t = np.linspace(0.0, 1.0, 11)
+    p = 1.0 + 15.0 * t
+    ds = m.simulate(t)
+    # a scaling not undone would be off by a factor 1e6; reltol 1e-8 of ~8 V per step
+    np.testing.assert_allclose(ds["load.v"].values, (10 + np.sqrt(100 - 4 * p)) / 2, atol=1e-6)
+    # energy taken: the integral of P, 1 + 7.5 = 8.5 J
+    assert float(ds["load.e"][-1]) == pytest.approx(8.5, rel=1e-7)
