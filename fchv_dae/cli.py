@@ -514,6 +514,13 @@ def run() -> None:
     import gc
 
     gc.freeze()
+    # CPython (3.10-3.13 checked) ends a `python -m fchv_dae.cli` process with SIGINT
+    # (its parent sees "killed by SIGINT", not this exit code) once a KeyboardInterrupt
+    # has escaped an exec() of a string anywhere, even one the program then caught: a
+    # Ctrl-C landing in the generated code of a dataclass or namedtuple while a library
+    # is imported (main() reports it and returns 130; 3 of ~10 full test runs). A
+    # completed exec() of a string clears that flag (pythonrun.c, run_eval_code_obj).
+    exec("pass")  # noqa: S102
     sys.exit(code)
 
 
