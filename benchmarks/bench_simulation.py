@@ -48,6 +48,11 @@ def main():
         fd.simulate(veh, c)
         m = median_time(lambda c=c: fd.simulate(veh, c), n=3)
         print(f"{name} median of 3: {m:.3f} s, real-time factor {c.duration / m:.0f}x")
+    # the step counts do not depend on the host's moment (the times do, up to 1.5x)
+    for name in ("NEDC", "UDDS", "HWFET", "WLTC3b"):
+        st = count_steps(fd, veh, fd.cycles.get(name))
+        print(f"{name}: {st['calls']} integrator calls, {st['steps']} steps + "
+              f"{st['rejected']} rejected")
     # the same model under IDAS on the CasADi virtual machine (the solver before #13)
     import dataclasses
 
@@ -109,7 +114,7 @@ def profile_nedc(fd, veh, cyc):
           f"{steps['calls']} integrator calls ({model.options.method}) took "
           f"{steps['steps']} steps")
     for fn in ("_integrate_grid", "_integrate", "handle", "_locate", "_time_event",
-               "_guards_en", "_guards_grid", "_fire", "_cascade", "_solve_alg",
+               "_guards_en", "_guards_grid", "_fire", "_cascade", "_settle_guards",
                "make_dataset", "compute_metrics"):
         if fn in rows:
             print(f"  {fn:<16} {rows[fn]:.3f} s  ({100 * rows[fn] / total:.0f} %)")

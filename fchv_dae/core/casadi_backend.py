@@ -142,6 +142,11 @@ GRID_SIZES = (16, 8, 4, 2)
 NEWTON_ITERATIONS = 6
 #: Largest residual entry a consistent initialisation leaves (both solvers).
 NEWTON_ABSTOL = 1e-10
+#: Largest implicit block solved in one call. The unrolled iterations grow with the
+#: cube of its size (a symbolic QR per iteration): the paper vehicle's 7 unknowns give
+#: 2,411 operations; a ladder of constant-power loads with 19 unknowns 23,800, with 39
+#: 170,000 (a 15 MB model, a 40 s C compile). Larger blocks keep the rootfinders alone.
+SETTLE_MAX_UNKNOWNS = 20
 
 
 class _Buffered:
@@ -342,7 +347,7 @@ class CompiledModel:
             if ev else ca.SX(0, 1)])
         self._gc_fun = ca.Function("guards_conds", [w], [ca.densify(ca.vertcat(
             self.guard_fun(*args), self.cond_fun(d, p)))])
-        self._settle_fun = self._build_settle(ns) if nz else None
+        self._settle_fun = self._build_settle(ns) if 0 < nz <= SETTLE_MAX_UNKNOWNS else None
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
@@ -402,6 +407,7 @@ class CompiledModel:
         self._gc = _Buffered(self._gc_fun)
         self._settle = _Buffered(self._settle_fun) if self._settle_fun is not None else None
         self._library_tried = False  # (the C library: :meth:`_compile_library`)
+        self._library_lock = threading.Lock()
         self._actions = [_Buffered(f) for f in self.action_funs]
         self._assign = _Buffered(self.assign_fun) if self.assign_fun is not None else None
         g = self._g_fun
@@ -411,13 +417,13 @@ class CompiledModel:
                                                          "max_iter": 100,
                                                          "error_on_fail": True}))
             self._init_kinsol = ca.rootfinder("init_k", "kinsol", g,
-                                              {"abstol": 1e-10, "max_iter": 500,
+                                              {"abstol": NEWTON_ABSTOL, "max_iter": 500,
                                                "error_on_fail": True, "strategy": "linesearch",
                                                "disable_internal_warnings": True})
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
-                "_library_tried")
+                "_library_tried", "_library_lock")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -456,7 +462,15 @@ class CompiledModel:
         the virtual machine."""
         if self._library_tried or not (self.options.jit and self.options.method == "rosenbrock"):
             return
-        self._library_tried = True
+        # one thread compiles, the others wait for it (else they build integrators on the
+        # virtual machine that the compiled ones never replace); an interrupt during the
+        # compile leaves the library to the next run, as when it was never tried
+        with self._library_lock:
+            if not self._library_tried:
+                self._load_library()
+                self._library_tried = True
+
+    def _load_library(self) -> None:
         from . import model_cache
         from .codegen import compiled_library
 
@@ -498,9 +512,10 @@ class CompiledModel:
     def _build_settle(self, ns: int) -> ca.Function:
         """The consistent re-initialisation as one call: :data:`NEWTON_ITERATIONS`
         Newton iterations on the implicit unknowns, unrolled (the paper vehicle's 7 x 7
-        Jacobian has 14 nonzeros), then the largest residual entry and the guards and
-        conditions at the result: ``(zz, [x, p, d, u, du, t]) -> (zz, F, [g; c])`` (the
-        residual ``F`` itself: CasADi's ``norm_inf`` of a NaN vector is 0).
+        Jacobian has 14 nonzeros), then the residual and the guards and conditions at
+        the result: ``(zz, [x, p, d, u, du, t]) -> (zz, F, [g; c])`` (the residual
+        itself, checked entry by entry: CasADi's ``norm_inf`` of a NaN vector is 0).
+        Built for blocks of up to :data:`SETTLE_MAX_UNKNOWNS`.
         In C 10 us a solve against CasADi's Newton rootfinder's 57 us (28 us on the
         virtual machine), where the rootfinder cannot be generated as C: a UDDS run
         re-initialises 1,300 times (each table kink, each event)."""
@@ -516,10 +531,11 @@ class CompiledModel:
 
     def _build_stepper(self, integ: ca.Function, k: int) -> ca.Function:
         """``integ`` (``k`` output points) and the guards at its points in one Function:
-        ``(x0, z0 scaled, P, U, T) -> (xf, zf scaled, G)``, ``U`` and ``T`` the inputs and
-        times at the points (given, so that the guards see the numbers the event loop
-        uses), ``G`` the guards there (one call instead of two: 214 -> 197 us per UDDS
-        call)."""
+        ``(x0, z0, P, U, T) -> (xf, zf, G)`` (states and implicit unknowns scaled as
+        the integrator takes them, :attr:`_x_scale`, :attr:`_z_scale`), ``U`` and ``T``
+        the inputs and times at the points (given, so that the guards see the numbers
+        the event loop uses), ``G`` the guards there (one call instead of two: 214 ->
+        197 us per UDDS call)."""
         nx, nz, nu = len(self.x_names), len(self.z_names), len(self.u_names)
         npar, nd = len(self.p_names), len(self.d_names)
         x0, z0 = ca.MX.sym("x0", nx), ca.MX.sym("z0", nz)
@@ -662,6 +678,8 @@ class CompiledModel:
             return zz, None
         par = np.concatenate([x, p, d, u, du, [t]])
         self._compile_library()
+        if self._settle is None:  # (a block too large for the one-call solve)
+            return self._solve_alg_rootfinders(zz, par, x, p, d, u, du, t), None
         try:
             z, res, gc = self._settle(zz, par)
         except RuntimeError as exc:
@@ -767,9 +785,13 @@ class CompiledModel:
         """The implicit unknowns re-solved at IDAS's output points. IDAS returns them
         from its interpolating polynomial, which its error test does not cover
         (``suppress_algebraic``): a constant-power load's voltage came back 1.5e-3 V off
-        at reltol 1e-8 (tests/core/test_nominal.py)."""
-        return np.column_stack([self._solve_alg(Z[:, j], X[:, j], p, d, U[:, j], du, ts[j])
-                                for j in range(X.shape[1])])
+        at reltol 1e-8 (tests/core/test_nominal.py). A solve that fails is the
+        integrator call's failure (a RuntimeError: retried shorter, as any)."""
+        try:
+            return np.column_stack([self._solve_alg(Z[:, j], X[:, j], p, d, U[:, j], du, ts[j])
+                                    for j in range(X.shape[1])])
+        except SimulationError as exc:
+            raise RuntimeError(f"IDAS output point: {exc}") from exc
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced

@@ -87,3 +87,31 @@ def test_singular_guess_is_an_error_not_nan():
     assert not np.isfinite(z6).all()
     with pytest.raises(SimulationError, match=r"consistent initialisation failed at t = 0.3 s"):
         m._solve_alg(guess, x, p, d, u, du, t)
+
+
+def test_a_large_implicit_block_keeps_the_rootfinders():
+    # eight independent branches of 3 implicit unknowns each: 24 > SETTLE_MAX_UNKNOWNS,
+    # so no unrolled solve is built (its size grows with the cube of the block) and the
+    # re-initialisations at the tables' kinks use the rootfinders; the answer is each
+    # branch's closed form
+    from fchv_dae.core.casadi_backend import SETTLE_MAX_UNKNOWNS
+
+    s = System("s", src=ConstantVoltage(V=E), gnd=Ground())
+    s.connect(s.src.n, s.gnd.p)
+    n = 8
+    for k in range(n):
+        r, load = Resistor(R=R), PowerLoad()
+        s.add(f"r{k}", r)
+        s.add(f"load{k}", load)
+        s.connect(s.src.p, r.p)
+        s.connect(r.n, load.p)
+        s.connect(load.n, s.src.n)
+        load.set_table("p_ref", [0.0, 0.5, 1.0], [1.0 + k, 12.0, 2.0 + k])
+    m = compile_model(s)
+    assert len(m.z_names) > SETTLE_MAX_UNKNOWNS and m._settle_fun is None
+    t = np.linspace(0.0, 1.0, 11)
+    ds = m.simulate(t)
+    for k in range(n):
+        p = np.interp(t, [0.0, 0.5, 1.0], [1.0 + k, 12.0, 2.0 + k])
+        np.testing.assert_allclose(ds[f"load{k}.v"].values, (E + np.sqrt(E * E - 4 * R * p)) / 2,
+                                   atol=1e-8)

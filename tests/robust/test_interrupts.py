@@ -243,3 +243,28 @@ def test_a_signal_during_the_build_is_not_lost_in_a_library(monkeypatch, tmp_pat
     with pytest.raises(KeyboardInterrupt):
         compile_model(_fold_circuit())
     assert list(tmp_path.glob("*.pkl")) == []  # nothing half-built was kept
+
+
+def test_an_interrupted_compile_is_tried_again_by_the_next_run(monkeypatch, tmp_path):
+    # Ctrl-C while the C library compiles stops that run; the next run in the same
+    # process (a notebook, a Dask worker) compiles it then, instead of staying on the
+    # virtual machine for good (it did: the library counted as tried)
+    from fchv_dae.core import SolverOptions, codegen
+
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
+    m = compile_model(_fold_circuit(), SolverOptions(jit=True))
+    real = codegen.compiled_library
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt  # as interrupts.check() after the compiler returns
+
+    monkeypatch.setattr(codegen, "compiled_library", interrupted)
+    t = np.linspace(0.0, 0.5, 6)
+    with pytest.raises(KeyboardInterrupt):
+        m.simulate(t)
+    assert not m._steppers
+    monkeypatch.setattr(codegen, "compiled_library", real)
+    m.simulate(t)
+    assert m._steppers and m._settle.f.is_a("External")
