@@ -8,7 +8,7 @@ from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, R
 from fchv_dae.core import SolverOptions, System, Variable, compile_model
 from fchv_dae.core.casadi_backend import METHODS
 
-from .test_retry import PowerLoad
+from .test_retry import PowerLoad, power_circuit
 
 
 class NominalCapacitor(Capacitor):
@@ -56,13 +56,7 @@ def test_nominal_sets_an_implicit_unknowns_abstol_and_keeps_the_answer(method):
     # v*i = P behind 10 V and 1 ohm: the load voltage is an implicit unknown, the
     # high root of v^2 - 10 v + P = 0 as P ramps 1 -> 16 W (no event: the switch is at 20 W)
     opts = SolverOptions(method=method, reltol=1e-8, abstol=1e-12)
-    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=NominalPowerLoad(),
-               gnd=Ground())
-    s.connect(s.src.p, s.r.p)
-    s.connect(s.r.n, s.load.p)
-    s.connect(s.load.n, s.src.n, s.gnd.p)
-    s.load.set_table("p_ref", [0.0, 1.0], [1.0, 16.0])
-    m = compile_model(s, opts)
+    m = compile_model(power_circuit(NominalPowerLoad(), (1.0, 16.0)), opts)
     k = m.z_names.index("load.v")
     np.testing.assert_allclose(m.abstol_implicit[k], 1e-8 * 100.0)
     assert sorted(set(np.delete(m.abstol_implicit, k))) == [1e-12]

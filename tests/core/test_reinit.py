@@ -12,17 +12,13 @@ from fchv_dae.core import System, compile_model
 from fchv_dae.core.casadi_backend import NEWTON_ABSTOL
 from fchv_dae.errors import SimulationError
 
-from .test_retry import PowerLoad
+from .test_retry import PowerLoad, power_circuit
 
 E, R = 10.0, 1.0
 
 
 def _model():
-    s = System("s", src=ConstantVoltage(V=E), r=Resistor(R=R), load=PowerLoad(), gnd=Ground())
-    s.connect(s.src.p, s.r.p)
-    s.connect(s.r.n, s.load.p)
-    s.connect(s.load.n, s.src.n, s.gnd.p)
-    return compile_model(s)
+    return compile_model(power_circuit(p_ref=None))  # (E, R: the circuit's 10 V, 1 ohm)
 
 
 def _point(m, p_ref):

@@ -25,16 +25,23 @@ class PowerLoad(OnePort):
         return [When("load off: p_ref>20", self.p_ref - 20.0, +1, {self.on: 0})]
 
 
-def test_switch_found_before_the_fold():
-    # 10 V behind 1 ohm delivers at most E^2/(4R) = 25 W: v*i = P has no root
-    # beyond t = 24/30 s, and the 1-s step [0, 1] s would cross it
-    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=PowerLoad(),
-               gnd=Ground())
+def power_circuit(load=None, p_ref=(1.0, 31.0)):
+    """A power load behind 10 V and 1 ohm, asked ``p_ref`` ramping over [0, 1] s
+    (without a table when ``p_ref`` is None)."""
+    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0),
+               load=load if load is not None else PowerLoad(), gnd=Ground())
     s.connect(s.src.p, s.r.p)
     s.connect(s.r.n, s.load.p)
     s.connect(s.load.n, s.src.n, s.gnd.p)
-    s.load.set_table("p_ref", [0.0, 1.0], [1.0, 31.0])
-    ds = compile_model(s).simulate(np.array([0.0, 1.0]))
+    if p_ref is not None:
+        s.load.set_table("p_ref", [0.0, 1.0], list(p_ref))
+    return s
+
+
+def test_switch_found_before_the_fold():
+    # 10 V behind 1 ohm delivers at most E^2/(4R) = 25 W: v*i = P has no root
+    # beyond t = 24/30 s, and the 1-s step [0, 1] s would cross it
+    ds = compile_model(power_circuit()).simulate(np.array([0.0, 1.0]))
     (te,) = ds["event_time"].values
     assert te == pytest.approx(19.0 / 30.0, abs=1e-8)  # p_ref = 20 W at t = 19/30 s
     assert abs(float(ds["load.i"][-1])) < 1e-12

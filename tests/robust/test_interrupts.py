@@ -13,22 +13,13 @@ import pytest
 
 import fchv_dae as fd
 from fchv_dae.core import compile_model, interrupts
-from tests.core.test_retry import PowerLoad
+from tests.core.test_retry import power_circuit
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def _fold_circuit():
-    from fchv_dae.components.electrical import ConstantVoltage, Ground, Resistor
-    from fchv_dae.core import System
-
-    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=PowerLoad(),
-               gnd=Ground())
-    s.connect(s.src.p, s.r.p)
-    s.connect(s.r.n, s.load.p)
-    s.connect(s.load.n, s.src.n, s.gnd.p)
-    s.load.set_table("p_ref", [0.0, 1.0], [1.0, 31.0])
-    return s
+    return power_circuit()
 
 
 INTERRUPT_TEXT = ("Error in Function::call for 'dae' [IdasInterface]: res failed: "
