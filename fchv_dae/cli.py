@@ -510,7 +510,10 @@ def run() -> None:
     imports the simulation stack: exit 0.30 -> 0.04 s). Results are written and
     closed before this point; what is still referenced is left to the operating
     system, as at any exit."""
-    code = main()
+    try:
+        code = main()
+    except SystemExit as exc:  # (--help, a usage error; a Ctrl-C while the package
+        code = exc.code  # imports a submodule: fchv_dae.__getattr__ exits with 130)
     import gc
 
     gc.freeze()
@@ -518,7 +521,7 @@ def run() -> None:
     # (its parent sees "killed by SIGINT", not this exit code) once a KeyboardInterrupt
     # has escaped an exec() of a string anywhere, even one the program then caught: a
     # Ctrl-C landing in the generated code of a dataclass or namedtuple while a library
-    # is imported (main() reports it and returns 130; 3 of ~10 full test runs). A
+    # is imported (reported with one line, exit code 130; 3 of ~10 full test runs). A
     # completed exec() of a string clears that flag (pythonrun.c, run_eval_code_obj).
     exec("pass")  # noqa: S102
     sys.exit(code)

@@ -135,22 +135,24 @@ def test_cli_stops_on_signal(tmp_path, sig, delay):
     assert list(tmp_path.glob("*.nc")) == [] and not path.exists()
 
 
-def test_cli_exit_code_survives_an_interrupt_caught_in_generated_code(tmp_path):
+@pytest.mark.parametrize("how", ["return 130", "raise SystemExit(130)"])
+def test_cli_exit_code_survives_an_interrupt_caught_in_generated_code(tmp_path, how):
     # A Ctrl-C that lands in the code a dataclass or namedtuple generates (exec() of a
     # string) while a library is imported sets CPython's "unhandled KeyboardInterrupt"
     # flag even when the program catches it; `python -m` then ended the process with
     # SIGINT (returncode -2) whatever the exit code: the flaky case of
     # test_cli_stops_on_signal[2-None] (SIGINT at 0.5 s, during the imports)
     # (here main() stands for a command whose imports were interrupted that way: it
-    # reports the Ctrl-C and returns 130; any later exec() of a string, e.g. an import
-    # that builds a dataclass, would clear the flag again)
+    # reports the Ctrl-C and returns 130, or the package's lazy import does and exits
+    # with 130; any later exec() of a string, e.g. an import that builds a dataclass,
+    # would clear the flag again)
     (tmp_path / "caught_then_cli.py").write_text(
         "from fchv_dae import cli\n"
         "def main(argv=None):\n"
         "    try:\n"
         "        exec('raise KeyboardInterrupt')  # as in a dataclass's generated code\n"
         "    except KeyboardInterrupt:\n"
-        "        return 130\n"
+        f"        {how}\n"
         "cli.main = main\n"
         "cli.run()\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(tmp_path)]))
