@@ -514,6 +514,9 @@ def run() -> None:
         code = main()
     except SystemExit as exc:  # (--help, a usage error; a Ctrl-C while the package
         code = exc.code  # imports a submodule: fchv_dae.__getattr__ exits with 130)
+    except BaseException:  # a bug's traceback, exit code 1 (see below; a Ctrl-C that
+        exec("pass")  # noqa: S102 - escapes here sets the flag again, rightly)
+        raise
     import gc
 
     gc.freeze()

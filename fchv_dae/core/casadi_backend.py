@@ -84,7 +84,7 @@ class SolverOptions:
         grows with the number of segments; the default 1e-10 keeps a 500-segment RC
         transient within 2e-7 V of the exact solution. Under IDAS, algebraic
         variables are left out of the error test (``suppress_algebraic``) and solved
-        again at its output points.
+        again at the recorded output points (:meth:`CompiledModel._idas_outputs`).
     jit : compile the Rosenbrock integrators to C (CasADi's code generation,
         :mod:`fchv_dae.core.codegen`) with the C compiler on the ``PATH`` (``$CC``,
         ``gcc`` or ``cc``) when there is one; without a compiler, or when compiling
@@ -347,7 +347,11 @@ class CompiledModel:
             if ev else ca.SX(0, 1)])
         self._gc_fun = ca.Function("guards_conds", [w], [ca.densify(ca.vertcat(
             self.guard_fun(*args), self.cond_fun(d, p)))])
-        self._settle_fun = self._build_settle(ns) if 0 < nz <= SETTLE_MAX_UNKNOWNS else None
+        # (the Rosenbrock method's only: IDAS, started from its more converged values,
+        # failed on WLTC 3a/3b with IDA_REP_RES_ERR, a battery current of 1e-157 A
+        # where the rootfinders leave ~1e-12; it keeps the rootfinders, as before)
+        self._settle_fun = (self._build_settle(ns) if o.method == "rosenbrock"
+                            and 0 < nz <= SETTLE_MAX_UNKNOWNS else None)
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
@@ -776,22 +780,29 @@ class CompiledModel:
                                                                             [t0, h]]))[:2]
         interrupts.check()
         x1, zz1 = xf * sc, (zf * zc if self.z_names else zz)
-        if self.z_names:
-            zz1 = self._idas_consistent(x1[:, None], zz1[:, None], p, d, np.reshape(u1, (-1, 1)),
-                                        du, [t1])[:, 0]
         return x1, zz1, self._guards(x1, zz1, p, d, u1, du, t1)
 
-    def _idas_consistent(self, X, Z, p, d, U, du, ts):
-        """The implicit unknowns re-solved at IDAS's output points. IDAS returns them
-        from its interpolating polynomial, which its error test does not cover
-        (``suppress_algebraic``): a constant-power load's voltage came back 1.5e-3 V off
-        at reltol 1e-8 (tests/core/test_nominal.py). A solve that fails is the
-        integrator call's failure (a RuntimeError: retried shorter, as any)."""
-        try:
-            return np.column_stack([self._solve_alg(Z[:, j], X[:, j], p, d, U[:, j], du, ts[j])
-                                    for j in range(X.shape[1])])
-        except SimulationError as exc:
-            raise RuntimeError(f"IDAS output point: {exc}") from exc
+    def _idas_outputs(self, rec, times, p) -> None:
+        """Under IDAS, the implicit unknowns of the recorded output points (``rec``: one
+        column per time, rows as :func:`~fchv_dae.core.results.make_dataset` reads them)
+        solved again in place. IDAS returns them from its interpolating polynomial,
+        which its error test does not cover (``suppress_algebraic``): a constant-power
+        load's voltage came back 1.5e-3 V off at reltol 1e-8 (tests/core/test_nominal.py).
+        Only the results are corrected: IDAS starts its next call from its own values
+        (started from the re-solved ones, the paper vehicle's UDDS failed at 471 s, a
+        battery current of -5e-156 A). A point whose solve fails keeps IDAS's value."""
+        if self.options.method != "idas" or not self.z_names:
+            return
+        nx, nz, nd, nu = (len(self.x_names), len(self.z_names), len(self.d_names),
+                          len(self.u_names))
+        rows = np.cumsum([0, nx, nz, nd, nu, nu])
+        for j, t in enumerate(times):
+            x, zz, d, u, du = (rec[rows[r]:rows[r + 1], j] for r in range(5))
+            try:
+                rec[nx:nx + nz, j] = self._solve_alg(zz.copy(), x, p, d, u, du, t)
+            except SimulationError as exc:
+                solver_logger.debug("t = %.9g s: output point kept as IDAS gives it (%s)",
+                                    t, exc)
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
@@ -816,8 +827,6 @@ class CompiledModel:
         X = xf.reshape(k, len(x)).T * sc
         Z = (zf.reshape(k, len(zz)).T * self._z_scale[:, None] if self.z_names
              else np.zeros((0, k)))
-        if self.options.method == "idas" and self.z_names:
-            Z = self._idas_consistent(X, Z, p, d, np.reshape(U, (-1, k)), du, ts)
         G = (self._guards_grid(X, Z, p, d, np.reshape(U, (-1, k)), du, np.asarray(ts, float))
              if g is None else g.reshape(k, -1).T)
         return X, Z, G
@@ -1066,9 +1075,11 @@ class CompiledModel:
                     j += 1
                 g_end = g_known
         except SimulationError as err:
+            self._idas_outputs(rec, rec_t, p)
             err.partial = make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
                                        attrs or {}, variables, arrange)
             raise
+        self._idas_outputs(rec, rec_t, p)
         return make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
                             attrs or {}, variables, arrange)
 

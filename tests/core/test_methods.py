@@ -71,6 +71,25 @@ def test_paper_vehicle_same_answer_under_both_methods():
     assert ros["energy_balance_error"] < 1e-6 and idas["energy_balance_error"] < 1e-5
 
 
+@pytest.mark.parametrize("cycle", ["UDDS", "WLTC3a"])
+def test_paper_vehicle_runs_under_idas(cycle):
+    # IDAS started from implicit unknowns more converged than its own (a battery current
+    # of 1e-157 A where the rootfinders leave ~1e-12, or re-solved output points handed
+    # back to it) failed with IDA_REP_RES_ERR: WLTC 3a at 771 s, UDDS at 471 s. The
+    # same hydrogen as the default method's within IDAS's accuracy here (1e-5: its
+    # energy balance closes to 4e-5 on these cycles) and the same events
+    import dataclasses
+
+    from fchv_dae.simulation import VEHICLE_OPTIONS
+
+    veh = fd.vehicles.paper_fchv()
+    idas = fd.simulate(veh, cycle, options=dataclasses.replace(VEHICLE_OPTIONS, method="idas",
+                                                                jit=False)).attrs
+    ros = fd.simulate(veh, cycle).attrs
+    assert idas["h2_consumed_g"] == pytest.approx(ros["h2_consumed_g"], rel=1e-5)
+    assert idas["n_events"] == ros["n_events"]
+
+
 @needs_cc
 def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkeypatch):
     monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))

@@ -135,8 +135,9 @@ def test_cli_stops_on_signal(tmp_path, sig, delay):
     assert list(tmp_path.glob("*.nc")) == [] and not path.exists()
 
 
-@pytest.mark.parametrize("how", ["return 130", "raise SystemExit(130)"])
-def test_cli_exit_code_survives_an_interrupt_caught_in_generated_code(tmp_path, how):
+@pytest.mark.parametrize("how, code", [("return 130", 130), ("raise SystemExit(130)", 130),
+                                       ("raise ZeroDivisionError('a bug')", 1)])
+def test_cli_exit_code_survives_an_interrupt_caught_in_generated_code(tmp_path, how, code):
     # A Ctrl-C that lands in the code a dataclass or namedtuple generates (exec() of a
     # string) while a library is imported sets CPython's "unhandled KeyboardInterrupt"
     # flag even when the program catches it; `python -m` then ended the process with
@@ -158,7 +159,8 @@ def test_cli_exit_code_survives_an_interrupt_caught_in_generated_code(tmp_path, 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), str(tmp_path)]))
     run = subprocess.run([sys.executable, "-m", "caught_then_cli"], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=60)
-    assert run.returncode == 130, (run.returncode, run.stderr)
+    assert run.returncode == code, (run.returncode, run.stderr)
+    assert ("ZeroDivisionError: a bug" in run.stderr) == (code == 1)  # a bug's traceback
 
 
 @pytest.mark.parametrize("exc", [RuntimeError("Error in Function::call for 'dae': res failed: "
