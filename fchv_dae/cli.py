@@ -502,6 +502,16 @@ def main(argv=None) -> int:
         _QUIET = False
 
 
+def _clear_caught_interrupt() -> None:
+    """CPython (3.10-3.13 checked) ends a `python -m fchv_dae.cli` process with SIGINT
+    (its parent sees "killed by SIGINT", not the exit code) once a KeyboardInterrupt has
+    escaped an exec() of a string anywhere, even one the program then caught: a Ctrl-C
+    landing in the generated code of a dataclass or namedtuple while a library is
+    imported (reported with one line, exit code 130; 3 of ~10 full test runs). A
+    completed exec() of a string clears that flag (pythonrun.c, run_eval_code_obj)."""
+    exec("pass")  # noqa: S102
+
+
 def run() -> None:
     """The ``fchv`` command: :func:`main`, then exit with its code. Before the
     interpreter shuts down, the objects left are frozen out of the cyclic garbage
@@ -514,19 +524,13 @@ def run() -> None:
         code = main()
     except SystemExit as exc:  # (--help, a usage error; a Ctrl-C while the package
         code = exc.code  # imports a submodule: fchv_dae.__getattr__ exits with 130)
-    except BaseException:  # a bug's traceback, exit code 1 (see below; a Ctrl-C that
-        exec("pass")  # noqa: S102 - escapes here sets the flag again, rightly)
+    except BaseException:  # a bug's traceback, exit code 1 (a Ctrl-C that escapes
+        _clear_caught_interrupt()  # here sets the flag again, rightly)
         raise
     import gc
 
     gc.freeze()
-    # CPython (3.10-3.13 checked) ends a `python -m fchv_dae.cli` process with SIGINT
-    # (its parent sees "killed by SIGINT", not this exit code) once a KeyboardInterrupt
-    # has escaped an exec() of a string anywhere, even one the program then caught: a
-    # Ctrl-C landing in the generated code of a dataclass or namedtuple while a library
-    # is imported (reported with one line, exit code 130; 3 of ~10 full test runs). A
-    # completed exec() of a string clears that flag (pythonrun.c, run_eval_code_obj).
-    exec("pass")  # noqa: S102
+    _clear_caught_interrupt()
     sys.exit(code)
 
 

@@ -269,11 +269,13 @@ class CompiledModel:
         o = self.options
         if ns == 0:
             raise ParameterError("the model has no differential state; nothing to integrate")
-        # per-state absolute tolerances from declared nominal values: reltol*nominal
+        # per-variable absolute tolerances from declared nominal values: reltol*nominal
         # (never tighter than abstol)
-        self.abstol_states = np.array([max(o.abstol, o.reltol * abs(nom))
-                                       if (nom := fs.info[n].nominal) else o.abstol
-                                       for n in self.x_names])
+        def abstols(names):
+            return np.array([max(o.abstol, o.reltol * abs(nom))
+                             if (nom := self._nominal(fs, n)) else o.abstol for n in names])
+
+        self.abstol_states = abstols(self.x_names)
         # the Rosenbrock method has one absolute tolerance: a state with a larger one
         # is integrated scaled, x = s * xs with s = abstol_i / abstol, which gives
         # xs the tolerance abstol and x the tolerance abstol_i
@@ -283,9 +285,7 @@ class CompiledModel:
         # includes them (bus currents crossing zero held to 1e-8 A: the paper vehicle
         # took 7-8 % more step attempts per cycle than with reltol*nominal); IDAS leaves
         # them out of its error test (suppress_algebraic)
-        self.abstol_implicit = np.array([
-            max(o.abstol, o.reltol * abs(nom)) if (nom := self._nominal(fs, n)) else o.abstol
-            for n in self.z_names])
+        self.abstol_implicit = abstols(self.z_names)
         self._z_scale = (self.abstol_implicit / o.abstol if o.method == "rosenbrock"
                          else np.ones(nz))
         scaled = bool(np.any(self._x_scale != 1.0))
@@ -497,8 +497,8 @@ class CompiledModel:
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         n_s = len(sizes)
         for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
-            if n not in self._integrators:  # (a size that did not compile: the VM, once)
-                self._integrators[n] = _Buffered(C if C is not None else integ(n))
+            # (a size that did not compile: the VM, once)
+            self._integrators[n] = _Buffered(C if C is not None else integ(n))
             if S is not None:
                 self._steppers[n] = _Buffered(S)
         if built[2 * n_s] is not None:
@@ -782,24 +782,22 @@ class CompiledModel:
         x1, zz1 = xf * sc, (zf * zc if self.z_names else zz)
         return x1, zz1, self._guards(x1, zz1, p, d, u1, du, t1)
 
-    def _idas_outputs(self, rec, times, p) -> None:
+    def _idas_outputs(self, rec, rows, times, p) -> None:
         """Under IDAS, the implicit unknowns of the recorded output points (``rec``: one
-        column per time, rows as :func:`~fchv_dae.core.results.make_dataset` reads them)
-        solved again in place. IDAS returns them from its interpolating polynomial,
-        which its error test does not cover (``suppress_algebraic``): a constant-power
-        load's voltage came back 1.5e-3 V off at reltol 1e-8 (tests/core/test_nominal.py).
+        column per time, its blocks of states, implicit unknowns, discretes, inputs and
+        slopes starting at ``rows``) solved again in place. IDAS returns them from its
+        interpolating polynomial, which its error test does not cover
+        (``suppress_algebraic``): a constant-power load's voltage came back 1.5e-3 V off
+        at reltol 1e-8 (tests/core/test_nominal.py).
         Only the results are corrected: IDAS starts its next call from its own values
         (started from the re-solved ones, the paper vehicle's UDDS failed at 471 s, a
         battery current of -5e-156 A). A point whose solve fails keeps IDAS's value."""
         if self.options.method != "idas" or not self.z_names:
             return
-        nx, nz, nd, nu = (len(self.x_names), len(self.z_names), len(self.d_names),
-                          len(self.u_names))
-        rows = np.cumsum([0, nx, nz, nd, nu, nu])
         for j, t in enumerate(times):
             x, zz, d, u, du = (rec[rows[r]:rows[r + 1], j] for r in range(5))
             try:
-                rec[nx:nx + nz, j] = self._solve_alg(zz.copy(), x, p, d, u, du, t)
+                rec[rows[1]:rows[2], j] = self._solve_alg(zz.copy(), x, p, d, u, du, t)
             except SimulationError as exc:
                 solver_logger.debug("t = %.9g s: output point kept as IDAS gives it (%s)",
                                     t, exc)
@@ -1075,11 +1073,11 @@ class CompiledModel:
                     j += 1
                 g_end = g_known
         except SimulationError as err:
-            self._idas_outputs(rec, rec_t, p)
+            self._idas_outputs(rec, rows, rec_t, p)
             err.partial = make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
                                        attrs or {}, variables, arrange)
             raise
-        self._idas_outputs(rec, rec_t, p)
+        self._idas_outputs(rec, rows, rec_t, p)
         return make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
                             attrs or {}, variables, arrange)
 
