@@ -36,11 +36,12 @@ def __getattr__(name: str):
             if exc.name != f"{__name__}.{name}":
                 raise
             raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    except KeyboardInterrupt as exc:  # a Ctrl-C while `fchv` imports: one line
+    except KeyboardInterrupt as exc:  # a Ctrl-C (or SIGTERM) while `fchv` imports: one line
         from .cli import startup_interrupted
 
-        if startup_interrupted(exc):
-            raise SystemExit(130) from None
+        code = startup_interrupted(exc)
+        if code is not None:
+            raise SystemExit(code) from None
         raise
 
 

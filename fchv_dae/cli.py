@@ -423,18 +423,16 @@ def _interrupt_in(exc):
     return None
 
 
-def startup_interrupted(exc) -> bool:
-    """True (and the one line printed) when ``exc``, raised while the package is
-    imported, is a Ctrl-C and the program is this CLI (``fchv`` or ``python -m
-    fchv_dae.cli``): the imports take seconds, before :func:`main` can handle it."""
+def startup_interrupted(exc) -> int | None:
+    """The exit code (130 for Ctrl-C, 143 for SIGTERM; the one line printed) when
+    ``exc``, raised while the package is imported, is an interrupt and the program is
+    this CLI (``fchv`` or ``python -m fchv_dae.cli``), else None: the imports take
+    seconds, before :func:`main` can handle it."""
     argv = list(getattr(sys, "orig_argv", sys.argv))
     cli = os.path.basename(sys.argv[0] if sys.argv else "") == "fchv" or \
         any(argv[k:k + 2] == ["-m", "fchv_dae.cli"] for k in range(len(argv)))
     stop = _interrupt_in(exc) if cli else None
-    if stop is None:
-        return False
-    _stopped(stop)
-    return True
+    return None if stop is None else _stopped(stop)
 
 
 def _stopped(exc) -> int:

@@ -263,3 +263,23 @@ def test_an_interrupted_compile_is_tried_again_by_the_next_run(monkeypatch, tmp_
     monkeypatch.setattr(codegen, "compiled_library", real)
     m.simulate(t)
     assert m._steppers and m._settle.f.is_a("External")
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_during_a_lazy_import_exits_with_its_code(monkeypatch, capsys, sig, code):
+    # `fchv` imports the package's submodules on first use (fchv_dae.__getattr__); an
+    # interrupt there is reported with one line and its exit code (SIGTERM exited 130)
+    import importlib
+
+    from fchv_dae.errors import Interrupted
+
+    def interrupted(name, package=None):
+        raise KeyboardInterrupt if sig == signal.SIGINT else Interrupted(sig, "terminated")
+
+    monkeypatch.setattr(sys, "argv", ["fchv", "simulate"])
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    with pytest.raises(SystemExit) as info:
+        fd.__getattr__("vehicles")
+    assert info.value.code == code
+    name = "Ctrl-C" if sig == signal.SIGINT else "SIGTERM"
+    assert capsys.readouterr().err == f"interrupted ({name}): stopped\n"
