@@ -147,6 +147,8 @@ NEWTON_ABSTOL = 1e-10
 #: 2,411 operations; a ladder of constant-power loads with 19 unknowns 23,800, with 39
 #: 170,000 (a 15 MB model, a 40 s C compile). Larger blocks keep the rootfinders alone.
 SETTLE_MAX_UNKNOWNS = 20
+#: Most input segments one call of :meth:`CompiledModel._build_kinks` takes.
+KINK_RUN = 16
 
 
 class _Buffered:
@@ -410,6 +412,8 @@ class CompiledModel:
         self._out_maps: dict[int, _Buffered] = {}
         self._gc = _Buffered(self._gc_fun)
         self._settle = _Buffered(self._settle_fun) if self._settle_fun is not None else None
+        # runs of table-kink segments in one call (:meth:`_kink_run`; compiled only)
+        self._kinks: _Buffered | None = None
         self._library_tried = False  # (the C library: :meth:`_compile_library`)
         self._library_lock = threading.Lock()
         self._actions = [_Buffered(f) for f in self.action_funs]
@@ -427,7 +431,7 @@ class CompiledModel:
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
-                "_library_tried", "_library_lock")
+                "_kinks", "_library_tried", "_library_lock")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -492,8 +496,12 @@ class CompiledModel:
         funcs = [(f"dae{n}", lambda n=n: integ(n)) for n in sizes] + [
             (f"step{n}", lambda n=n: self._build_stepper(integ(n), n)) for n in sizes]
         funcs.append(("guards_conds", lambda: self._gc_fun))
+        kinks = self._settle is not None and bool(self.u_names)
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
+        if kinks:
+            funcs.append(("kinks", lambda: self._build_kinks(integ(1))))
+            tag += f"-k{KINK_RUN}"
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         n_s = len(sizes)
         for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
@@ -503,8 +511,10 @@ class CompiledModel:
                 self._steppers[n] = _Buffered(S)
         if built[2 * n_s] is not None:
             self._gc = _Buffered(built[2 * n_s])
-        if self._settle is not None and built[-1] is not None:
-            self._settle = _Buffered(built[-1])
+        if self._settle is not None and built[2 * n_s + 1] is not None:
+            self._settle = _Buffered(built[2 * n_s + 1])
+        if kinks and built[-1] is not None:
+            self._kinks = _Buffered(built[-1])
 
     @staticmethod
     def _nominal(fs: FlatSystem, name: str) -> float | None:
@@ -551,6 +561,73 @@ class CompiledModel:
         p, d, du = P[:npar], P[npar:npar + nd], P[npar + nd + nu:npar + nd + 2 * nu]
         G = self._guard_map(k)(X, Z, p, d, U, du, T)
         return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
+
+    def _build_kinks(self, integ: ca.Function) -> ca.Function:
+        """Up to :data:`KINK_RUN` consecutive input segments in one call, each as the
+        event loop takes a segment that is one integrator call (:meth:`_kink_run`): the
+        table kink at its start re-initialised (the one-call solve of
+        :meth:`_build_settle`), and, when that solve met the tolerance and neither fired
+        a guard nor left a condition-guarded event on its firing side, the segment
+        integrated by ``integ`` (one output point) and its guards evaluated at the end.
+        Scaling, inputs and times are the numbers the loop itself uses, so the results
+        are those of the loop's own calls, to the bit.
+
+        ``(x0, z0, g0, p, d, W) -> R``: the state before the first kink and the guards
+        there, and ``W`` a column per segment (:meth:`_kink_table`: 1 for a segment to
+        take, else 0, the inputs at the kink, at the integration's start, their slopes
+        and the inputs at the end, the segment's start, length and end). ``R``, a column
+        per segment: the state, implicit unknowns and guards at its end, the
+        re-initialised unknowns and the guards and conditions after the kink, and a flag:
+        0 taken, 1 stopped at the kink (the loop handles it), 2 taken and a guard crossed
+        (the loop locates the event), 3 not reached. One packed argument and result: per
+        call the Python around it is what this saves."""
+        nx, nz, nu, ng = len(self.x_names), len(self.z_names), len(self.u_names), self._n_guards
+        npar, nd = len(self.p_names), len(self.d_names)
+        sx, sz = ca.DM(self._x_scale), ca.DM(self._z_scale)
+        sdir = ca.DM(self.event_dir.reshape(-1, 1))
+        cond = ca.DM(self.event_has_cond.astype(float).reshape(-1, 1))
+        S = ca.MX.sym
+        x, z, gp, go, act = S("x", nx), S("z", nz), S("gp", ng), S("go"), S("act")
+        p, d = S("p", npar), S("d", nd)
+        ua, uc, du, ub = S("ua", nu), S("uc", nu), S("du", nu), S("ub", nu)
+        a, h, b = S("a"), S("h"), S("b")
+        seg = [x, z, p, d, uc, du, a, h, ub, b]
+        r = integ(x0=x / sx, z0=z / sz, p=ca.vertcat(p, d, uc, du, a, h))
+        x1, z1 = r["xf"] * sx, r["zf"] * sz
+        run = ca.Function("kink_run", seg, [x1, z1, self.guard_fun(x1, z1, p, d, ub, du, b)])
+        hold = ca.Function("kink_hold", seg, [x, z, ca.MX.zeros(ng)])
+        advance = ca.Function.if_else("kink_segment", run, hold)
+
+        def count(mask):  # how many entries hold (0 for no guards)
+            return ca.sum1(mask) if ng else ca.MX(0)
+
+        zs, res, gc = self._settle_fun(z, ca.vertcat(x, p, d, ua, du, a))
+        gn, c = gc[:ng], gc[ng:]
+        en = c > 0.5
+        ok = (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
+            ca.sum1(ca.fabs(zs) <= np.finfo(float).max) == nz)  # (NaN compares false)
+        fired = count(en * (sdir * gp <= 0) * (sdir * gn > 0)) > 0
+        pending = count(en * cond * (sdir * gn > 0)) > 0
+        adv = ok * (1 - fired) * (1 - pending)
+        xe, ze, ge = advance(adv, x, zs, p, d, uc, du, a, h, ub, b)
+        crossed = count(en * (sdir * gn <= 0) * (sdir * ge > 0)) > 0
+        ins = [x, z, gp, go, act, p, d, ua, uc, du, ub, a, h, b]
+        work = ca.Function("kink_work", ins, [
+            ca.if_else(adv, xe, x), ca.if_else(adv, ze, z), ca.if_else(adv, ge, gp),
+            adv * (1 - crossed), xe, ze, ge, zs, gn, c, ca.if_else(adv, 2 * crossed, 1)])
+        skip = ca.Function("kink_skip", ins, [x, z, gp, ca.MX(0), x, z, ca.MX.zeros(ng),
+                                              z, ca.MX.zeros(ng), ca.MX.zeros(ng), ca.MX(3)])
+        body = ca.Function.if_else("kink_body", work, skip)
+        step = ca.Function("kink_step", ins, body(go * act, *ins))
+        K = KINK_RUN
+        chain = step.mapaccum("kink_chain", K, 4)
+        x0, z0, g0 = S("x0", nx), S("z0", nz), S("g0", ng)
+        W = S("W", 4 * nu + 4, K)
+        rows = np.cumsum([0, 1, nu, nu, nu, nu, 1, 1, 1])
+        ACT, UA, UC, DU, UB, A, H, B = (W[rows[i]:rows[i + 1], :] for i in range(8))
+        out = chain(x0, z0, g0, 1, ACT, ca.repmat(p, 1, K), ca.repmat(d, 1, K), UA, UC, DU,
+                    UB, A, H, B)
+        return ca.Function("kinks", [x0, z0, g0, p, d, W], [ca.vertcat(*out[4:])])
 
     def _guard_map(self, k: int) -> ca.Function:
         """The guards at ``k`` points (``p``, ``d`` and ``du`` shared by the points)."""
@@ -829,6 +906,60 @@ class CompiledModel:
              if g is None else g.reshape(k, -1).T)
         return X, Z, G
 
+    def _kink_table(self, edges, tout, UA, DU):
+        """The segments :meth:`_kink_run` may take, with their numbers, a column each (the
+        argument ``W`` of :meth:`_build_kinks`, :data:`KINK_RUN` empty columns after the
+        last); for each segment the index of the first output time at or after its end,
+        and whether it ends on that time. A segment is taken where the event loop would
+        take it as one integrator call after a time event at its start: a table kink
+        there (an input's slope changes), at most ``max_segment`` long, no output time
+        inside it, and the next one either its end (then none other within the grid
+        calls' 1e-12 allowance) or beyond that allowance."""
+        a, b = edges[:-1], edges[1:]
+        n = len(tout)
+        jb = np.searchsorted(tout, b)
+        scale = np.maximum(1.0, np.abs(b))
+        here = tout[np.minimum(jb, n - 1)]
+        nxt = tout[np.minimum(jb + 1, n - 1)]
+        on_out = (jb < n) & (here == b)
+        ok = ((b - a <= self.options.max_segment) & (a < b - 1e-14 * scale) & (
+            (on_out & ((jb + 1 >= n) | (nxt > b + 1e-12 * scale)))
+            | ((jb < n) & (here > b + 1e-12 * scale))))
+        ok[0] = False  # (no time event at the start)
+        ok[1:] &= np.any(DU[1:] != DU[:-1], axis=1)
+        # the loop's own numbers: u_at(t) = u_a + du * (t - a), h = b - a
+        h = b - a
+        cols = [ok[:, None], UA, UA + DU * (a - a)[:, None], DU, UA + DU * h[:, None],
+                a[:, None], h[:, None], b[:, None]]
+        W = np.zeros((4 * UA.shape[1] + 4, len(a) + KINK_RUN))
+        W[:, :len(a)] = np.concatenate(cols, axis=1).T
+        return W, jb, on_out
+
+    def _kink_run(self, si, x, zz, g_prev, p, d, W):
+        """From segment ``si`` on, the segments of :meth:`_kink_table` (up to
+        :data:`KINK_RUN`) through one compiled call (:meth:`_build_kinks`), stopped where
+        the event loop has something to do. Per segment the loop spends ~100 us of
+        Python on the time event and the call, and a UDDS run has ~900 such segments.
+
+        Returns ``(n, R, crossed)``: the number of segments taken; the call's result
+        (rows: the states, implicit unknowns, guards at each segment's end, then the
+        implicit unknowns, guards and conditions after its kink; a column per segment);
+        and for segment ``si + n`` either None (the loop takes it from its kink) or True:
+        its kink fired nothing and a guard crossed inside it, so the loop locates the
+        event from R's column ``n``. A failed call takes nothing (the loop's own calls
+        retry)."""
+        try:
+            with solver_output():
+                R = self._kinks(x, zz, g_prev, p, d, W[:, si:si + KINK_RUN].ravel(order="F"))[0]
+        except RuntimeError as exc:
+            interrupts.check_failure(exc)
+            return 0, None, None
+        interrupts.check()
+        R = R.reshape(KINK_RUN, -1).T
+        stop = np.flatnonzero(R[-1])
+        n = int(stop[0]) if stop.size else KINK_RUN
+        return n, R, (n < KINK_RUN and R[-1, n] == 2) or None
+
     def _guards_grid(self, X, Z, p, d, U, du, ts):
         if not self.event_names:
             return np.zeros((0, X.shape[1]))
@@ -988,13 +1119,50 @@ class CompiledModel:
 
         record(t0, x, zz, d, u, du)
         runs = self._uniform_runs(tout)
+        n_seg = len(edges) - 1
+        # runs of table-kink segments in one call (compiled models with inputs)
+        W, jb, on_out = (self._kink_table(edges, tout, UA, DU) if self._kinks is not None
+                         else (None, None, None))
+        # the rows of a run's result: states, implicit unknowns, guards at the segments'
+        # ends; implicit unknowns, guards and conditions after their kinks
+        kr = np.cumsum([0, len(x), len(zz), self._n_guards, len(zz), self._n_guards,
+                        self._n_guards])
         try:
             du_prev = du
             g_end = None
-            for si, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            si = 0
+            while si < n_seg:
+                a, b = edges[si], edges[si + 1]
                 u_a, du = UA[si], DU[si]
+                crossed = None
+                if W is not None and W[0, si] and j == jb[si]:
+                    g_prev = (g_end[0] if g_end is not None
+                              else self._guards(x, zz, p, d, u_a, du_prev, a))
+                    n, R, crossed = self._kink_run(si, x, zz, g_prev, p, d, W)
+                    if n:  # the segments taken; those ending on an output time recorded
+                        k = np.flatnonzero(on_out[si:si + n])
+                        c = slice(len(rec_t), len(rec_t) + len(k))
+                        s_ = si + k
+                        for r, v in enumerate((R[kr[0]:kr[1], k], R[kr[1]:kr[2], k],
+                                               d[:, None], UA[s_].T + DU[s_].T * (
+                                                   edges[s_ + 1] - edges[s_]), DU[s_].T)):
+                            rec[rows[r]:rows[r + 1], c] = v
+                        rec_t.extend(edges[s_ + 1])
+                        j += len(k)
+                        si += n
+                        last = R[:, n - 1]
+                        x, zz = last[kr[0]:kr[1]], last[kr[1]:kr[2]]
+                        g_end, du_prev = (last[kr[2]:kr[3]], last[kr[5]:kr[6]] > 0.5), DU[si - 1]
+                        if not crossed and (n == KINK_RUN or si == n_seg):
+                            continue  # (the next segment may start another run)
+                        a, b = edges[si], edges[si + 1]
+                        u_a, du = UA[si], DU[si]
+                    if crossed:
+                        col = R[:, n]
                 g_known = g_end  # guards at the current point, when already evaluated
-                if nu and not np.array_equal(du, du_prev):
+                if crossed:  # the run's time event at a: nothing fired
+                    zz, g_known = col[kr[3]:kr[4]], (col[kr[4]:kr[5]], col[kr[5]:kr[6]] > 0.5)
+                elif nu and not np.array_equal(du, du_prev):
                     # time event: an input's slope jumps at a table breakpoint, so
                     # algebraic variables (and guards) may jump: re-initialise, fire
                     # guards crossed by the jump, then settle the cascade
@@ -1008,6 +1176,13 @@ class CompiledModel:
                     # one formula for the inputs on this segment, so that guards
                     # evaluated at the same time agree to the last bit
                     return u_a + du * (tt - a)
+
+                if crossed:  # the run's call of this segment crossed a guard
+                    g0, en = g_known
+                    tc, x, zz, d = handle(self._crossed(g0, col[kr[2]:kr[3]], en), g0, x, zz,
+                                          col[kr[0]:kr[1]], col[kr[1]:kr[2]], d, u_at, du, a,
+                                          b - a, en)
+                    g_known = None
 
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     uc = u_at(tc)
@@ -1072,6 +1247,7 @@ class CompiledModel:
                     record(tout[j], x, zz, d, u_at(tout[j]), du)
                     j += 1
                 g_end = g_known
+                si += 1
         except SimulationError as err:
             self._idas_outputs(rec, rows, rec_t, p)
             err.partial = make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
