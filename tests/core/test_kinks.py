@@ -9,21 +9,73 @@ inside it)."""
 
 import collections
 
+import numpy as np
 import pytest
+import sympy as sp
 
 import fchv_dae as fd
-from fchv_dae.core import codegen
+from fchv_dae.components.electrical import ConstantVoltage, Ground, OnePort, Resistor
+from fchv_dae.core import (
+    Discrete,
+    Input,
+    SolverOptions,
+    System,
+    Variable,
+    When,
+    codegen,
+    compile_model,
+    der,
+)
 from fchv_dae.core.casadi_backend import KINK_RUN
 from fchv_dae.simulation import VEHICLE_OPTIONS, cached_model
 
 needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
 
 
-def _runs(veh, cycle, monkeypatch, **kw):
-    """The Dataset with runs and without them, and what the runs did."""
-    m = cached_model(veh, VEHICLE_OPTIONS)
-    fd.simulate(veh, cycle, **kw)  # (compiles the library on first use)
-    assert m._kinks is not None
+class Load(OnePort):
+    """Constant-power load ``v*i = on*p_ref`` switched off above 20 W and on again below
+    15 W (events inside segments), counting the table kinks where ``p_ref`` turns
+    upwards (events at kinks: the guard is the input's slope)."""
+
+    v = Variable(10.0, "V", "voltage drop p - n")
+    p_ref = Input(unit="W", description="power asked")
+    on = Discrete(1, "1", "load connected")
+    rises = Discrete(0, "1", "times the power asked turned upwards")
+    e = Variable(0.0, "J", "energy taken")
+    slope = Variable(0.0, "W/s", "rate of the power asked")
+
+    def __init__(self, with_events=True, **kw):
+        super().__init__(**kw)
+        object.__setattr__(self, "_with_events", with_events)
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.v * self.i, self.on * self.p_ref),
+                                      sp.Eq(der(self.e), self.v * self.i),
+                                      sp.Eq(self.slope, der(self.p_ref))]
+
+    def events(self):
+        if not self._with_events:
+            return []
+        return [When("off", self.p_ref - 20.0, +1, {self.on: 0}),
+                When("on", 15.0 - self.p_ref, +1, {self.on: 1}),
+                When("rise", self.slope, +1, {self.rises: self.rises + 1})]
+
+
+def _load_model(with_events):
+    """The load behind 10 V and 1 ohm, asked a random 1 Hz table between 5 and 24.9 W
+    (below the 25 W where v*i = P loses its solution)."""
+    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=Load(with_events),
+               gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.load.p)
+    s.connect(s.load.n, s.src.n, s.gnd.p)
+    t = np.arange(0.0, 121.0)
+    s.load.set_table("p_ref", t, np.random.default_rng(7).uniform(5.0, 24.9, t.size))
+    return compile_model(s, SolverOptions(jit=True)), t
+
+
+def _count(m, monkeypatch):
+    """What the model's runs do from here on (a Counter)."""
     seen = collections.Counter()
     run = m._kink_run
 
@@ -35,6 +87,34 @@ def _runs(veh, cycle, monkeypatch, **kw):
         return n, R, crossed
 
     monkeypatch.setattr(m, "_kink_run", counted)
+    return seen
+
+
+@needs_cc
+@pytest.mark.parametrize("with_events", [True, False])
+def test_runs_give_the_loops_own_numbers(with_events, monkeypatch):
+    m, t = _load_model(with_events)
+    m.simulate(t)  # (compiles the library)
+    assert m._kinks is not None
+    seen = _count(m, monkeypatch)
+    on = m.simulate(t)
+    monkeypatch.setattr(m, "_kinks", None)
+    off = m.simulate(t)
+    assert on.identical(off)
+    if with_events:
+        names = set(on["event_guard"].values)
+        assert names == {"off", "on", "rise"}, names
+        assert seen["stop1"] and seen["stop2"], seen  # (events at kinks, inside segments)
+    else:
+        assert seen["taken"] == 119 and seen["calls"] == 8, seen  # (all but the first)
+
+
+def _runs(veh, cycle, monkeypatch, **kw):
+    """The Dataset with runs and without them, and what the runs did."""
+    m = cached_model(veh, VEHICLE_OPTIONS)
+    fd.simulate(veh, cycle, **kw)  # (compiles the library on first use)
+    assert m._kinks is not None
+    seen = _count(m, monkeypatch)
     on = fd.simulate(veh, cycle, **kw)
     monkeypatch.setattr(m, "_kinks", None)
     off = fd.simulate(veh, cycle, **kw)
