@@ -14,7 +14,12 @@ output times are uniform, one call returns up to ``SolverOptions.chunk`` of them
 (an integrator with an output grid of 16, 8, 4 or 2 points), and the guards are
 evaluated at every returned point in one mapped call (in the integrator's own call
 where it is compiled: :meth:`CompiledModel._integrate_grid`); elsewhere one call
-reaches the next output time or segment end. A failed call is retried at half
+reaches the next output time or segment end. Where a 1 Hz table changes slope every
+second (UDDS: 963 segments), compiled models take runs of up to :data:`KINK_RUN` such
+segments in one call (:meth:`CompiledModel._kink_run`): each kink's re-initialisation,
+the segment's integration and its guards, with the loop's own numbers, stopped where
+the loop has work (an event), so that the Python of ~100 us per segment is paid once
+per run. A failed call is retried at half
 length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
 caused is not retried, and interrupts are delivered between solver calls only
 (:mod:`fchv_dae.core.interrupts`). The hot CasADi functions are called through
