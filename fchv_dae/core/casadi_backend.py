@@ -501,12 +501,11 @@ class CompiledModel:
         funcs = [(f"dae{n}", lambda n=n: integ(n)) for n in sizes] + [
             (f"step{n}", lambda n=n: self._build_stepper(integ(n), n)) for n in sizes]
         funcs.append(("guards_conds", lambda: self._gc_fun))
-        kinks = self._settle is not None and bool(self.u_names)
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
-        if kinks:
-            funcs.append(("kinks", lambda: self._build_kinks(integ(1))))
-            tag += f"-k{KINK_RUN}"
+            if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
+                funcs.append(("kinks", lambda: self._build_kinks(integ(1))))
+                tag += f"-k{KINK_RUN}"
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         n_s = len(sizes)
         for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
@@ -514,12 +513,13 @@ class CompiledModel:
             self._integrators[n] = _Buffered(C if C is not None else integ(n))
             if S is not None:
                 self._steppers[n] = _Buffered(S)
-        if built[2 * n_s] is not None:
-            self._gc = _Buffered(built[2 * n_s])
-        if self._settle is not None and built[2 * n_s + 1] is not None:
-            self._settle = _Buffered(built[2 * n_s + 1])
-        if kinks and built[-1] is not None:
-            self._kinks = _Buffered(built[-1])
+        # the others by name (those that did not compile stay as they are: the VM's
+        # guards and re-initialisation, no runs of kinks)
+        rest = dict(zip([n for n, _ in funcs[2 * n_s:]], built[2 * n_s:], strict=True))
+        for name, attr in (("guards_conds", "_gc"), ("settle", "_settle"),
+                           ("kinks", "_kinks")):
+            if rest.get(name) is not None:
+                setattr(self, attr, _Buffered(rest[name]))
 
     @staticmethod
     def _nominal(fs: FlatSystem, name: str) -> float | None:

@@ -74,6 +74,15 @@ def _load_model(with_events):
     return compile_model(s, SolverOptions(jit=True)), t
 
 
+def identical(a, b):
+    """Datasets equal in every value and attribute but the time they were made."""
+    a, b = a.copy(), b.copy()
+    for ds in (a, b):
+        for k in ("date_created", "history"):
+            ds.attrs.pop(k, None)
+    return a.identical(b)
+
+
 def _count(m, monkeypatch):
     """What the model's runs do from here on (a Counter)."""
     seen = collections.Counter()
@@ -100,7 +109,7 @@ def test_runs_give_the_loops_own_numbers(with_events, monkeypatch):
     on = m.simulate(t)
     monkeypatch.setattr(m, "_kinks", None)
     off = m.simulate(t)
-    assert on.identical(off)
+    assert identical(on, off)
     if with_events:
         names = set(on["event_guard"].values)
         assert names == {"off", "on", "rise"}, names
@@ -118,9 +127,6 @@ def _runs(veh, cycle, monkeypatch, **kw):
     on = fd.simulate(veh, cycle, **kw)
     monkeypatch.setattr(m, "_kinks", None)
     off = fd.simulate(veh, cycle, **kw)
-    for ds in (on, off):
-        for k in ("date_created", "history"):
-            ds.attrs.pop(k, None)
     return on, off, seen
 
 
@@ -129,7 +135,7 @@ def test_runs_give_the_loops_own_numbers_on_udds(monkeypatch):
     # UDDS: 963 input segments, 276 of its 396 events at table kinks (the accelerator
     # pedal's sign follows the driver's feed-forward, which jumps there)
     on, off, seen = _runs(fd.vehicles.paper_fchv(), "UDDS", monkeypatch)
-    assert on.identical(off)
+    assert identical(on, off)
     assert on.attrs["n_events"] == 396
     # most segments taken in runs, and every way a run ends met: a full run, an event
     # at a kink (1), a crossing inside a segment (2), a segment the loop takes (3)
@@ -143,7 +149,7 @@ def test_runs_with_other_output_steps(step, monkeypatch):
     # 2 s: every other segment ends between output times (taken, not recorded);
     # 0.5 s: an output time inside every 1-s segment (none taken)
     on, off, seen = _runs(fd.vehicles.paper_fchv(), "HWFET", monkeypatch, output_step=step)
-    assert on.identical(off)
+    assert identical(on, off)
     if step == 2.0:
         assert seen["taken"] > 400, seen
     else:
@@ -169,7 +175,4 @@ def test_a_failed_run_leaves_the_segments_to_the_loop(monkeypatch):
     monkeypatch.setattr(m, "_kinks", failing)
     ds = fd.simulate(veh, "HWFET")
     assert len(calls) > 30
-    for d in (ds, ref):
-        for k in ("date_created", "history"):
-            d.attrs.pop(k, None)
-    assert ds.identical(ref)
+    assert identical(ds, ref)
