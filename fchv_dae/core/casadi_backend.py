@@ -567,30 +567,55 @@ class CompiledModel:
         G = self._guard_map(k)(X, Z, p, d, U, du, T)
         return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
 
+    def _build_fire(self) -> ca.Function:
+        """The actions of the events in ``mask`` (one entry per event), applied as
+        :meth:`_fire` applies them, then the assignments:
+        ``(mask, x, zz, p, d, u, du, t) -> (d, x)``."""
+        sizes = (len(self.x_names), len(self.z_names), len(self.p_names), len(self.d_names),
+                 len(self.u_names), len(self.u_names), 1)
+        syms = [ca.SX.sym(n, k) for n, k in zip(("x", "zz", "p", "d", "u", "du", "t"), sizes,
+                                                strict=True)]
+        mask = ca.SX.sym("mask", self._n_guards)
+        x, d = syms[0], syms[3]
+        d_new, x_new = d, x
+        for k, f in enumerate(self.action_funs):  # (in event order: a later one wins)
+            dk, xk = f(*syms)
+            d_new = ca.if_else(mask[k] * (dk != d), dk, d_new)
+            x_new = ca.if_else(mask[k] * (xk != x), xk, x_new)
+        if self.assign_fun is not None:
+            d_new = self.assign_fun(d_new, syms[2])
+        return ca.Function("fire", [mask, *syms], [d_new, x_new])
+
     def _build_kinks(self, integ: ca.Function) -> ca.Function:
         """Up to :data:`KINK_RUN` consecutive input segments in one call, each as the
         event loop takes a segment that is one integrator call (:meth:`_kink_run`): the
         table kink at its start re-initialised (the one-call solve of
-        :meth:`_build_settle`), and, when that solve met the tolerance and neither fired
-        a guard nor left a condition-guarded event on its firing side, the segment
-        integrated by ``integ`` (one output point) and its guards evaluated at the end.
-        Scaling, inputs and times are the numbers the loop itself uses, so the results
-        are those of the loop's own calls, to the bit.
+        :meth:`_build_settle`); the events the kink fires (the guards its jump crosses,
+        else the condition-guarded ones on their firing side) applied
+        (:meth:`_build_fire`) and the unknowns solved again, when that is all the loop's
+        cascade would do (no terminal event among them, none firing after them); the
+        segment integrated by ``integ`` (one output point) and its guards evaluated at
+        the end. Anything else (a solve that misses the tolerance, a second round of
+        events) stops the run at that kink, for the loop. Scaling, inputs and times are
+        the numbers the loop itself uses, so the results are those of its own calls, to
+        the bit.
 
         ``(x0, z0, g0, p, d, W) -> R``: the state before the first kink and the guards
         there, and ``W`` a column per segment (:meth:`_kink_table`: 1 for a segment to
         take, else 0, the inputs at the kink, at the integration's start, their slopes
         and the inputs at the end, the segment's start, length and end). ``R``, a column
-        per segment: the state, implicit unknowns and guards at its end, the
-        re-initialised unknowns and the guards and conditions after the kink, and a flag:
-        0 taken, 1 stopped at the kink (the loop handles it), 2 taken and a guard crossed
-        (the loop locates the event), 3 not reached. One packed argument and result: per
-        call the Python around it is what this saves."""
+        per segment (rows: :meth:`_kink_rows`): the state, implicit unknowns and guards at
+        its end; the state, unknowns, discretes, guards and conditions where its
+        integration starts (after the kink's events); the events fired at the kink; and
+        a flag: 0 taken, 1 stopped at the kink (the loop handles it), 2 taken and a guard
+        crossed (the loop locates the event), 3 not reached. One packed argument and
+        result: per call the Python around it is what this saves."""
         nx, nz, nu, ng = len(self.x_names), len(self.z_names), len(self.u_names), self._n_guards
         npar, nd = len(self.p_names), len(self.d_names)
         sx, sz = ca.DM(self._x_scale), ca.DM(self._z_scale)
         sdir = ca.DM(self.event_dir.reshape(-1, 1))
         cond = ca.DM(self.event_has_cond.astype(float).reshape(-1, 1))
+        term = ca.DM(np.array([bool(t) for t in self.terminal], dtype=float).reshape(-1, 1))
         S = ca.MX.sym
         x, z, gp, go, act = S("x", nx), S("z", nz), S("gp", ng), S("go"), S("act")
         p, d = S("p", npar), S("d", nd)
@@ -603,36 +628,68 @@ class CompiledModel:
         hold = ca.Function("kink_hold", seg, [x, z, ca.MX.zeros(ng)])
         advance = ca.Function.if_else("kink_segment", run, hold)
 
-        def count(mask):  # how many entries hold (0 for no guards)
-            return ca.sum1(mask) if ng else ca.MX(0)
+        def count(mask):  # how many entries hold (0 for none)
+            return ca.sum1(mask) if mask.numel() else ca.MX(0)
+
+        def consistent(res, zz):  # the loop's test of a solve (NaN compares false)
+            return (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
+                ca.sum1(ca.fabs(zz) <= np.finfo(float).max) == nz)
+
+        # the events of a kink: one round of _fire, with the loop's re-solve
+        gc_in, mask = S("gc", 2 * ng), S("mask", ng)
+        ev_in = [mask, x, z, gc_in, p, d, ua, uc, du, a]
+        dn, xn = self._build_fire()(mask, x, z, p, d, ua, du, a)
+        changed = (count(dn != d) + count(xn != x)) > 0
+        par_s = S("par", nx + npar + nd + 2 * nu + 1)
+        solve = ca.Function("kink_solve", [z, par_s, gc_in], list(self._settle_fun(z, par_s)))
+        keep = ca.Function("kink_keep", [z, par_s, gc_in], [z, ca.MX.zeros(nz), gc_in])
+        zn, res_n, gc_n = ca.Function.if_else("kink_resolve", solve, keep)(
+            changed, z, ca.vertcat(xn, p, dn, ua, du, a), gc_in)
+        ok_n = ca.if_else(changed, consistent(res_n, zn), 1)
+        again = count((gc_n[ng:] > 0.5) * cond * (sdir * gc_n[:ng] > 0)) > 0
+        ok_n = ok_n * (1 - again) * (1 - (count(mask * term) > 0))
+        # the guards where the integration starts (the loop evaluates them at u_at(a))
+        g_start = self._gc_fun(ca.vertcat(xn, zn, p, dn, uc, du, a))
+        events = ca.Function("kink_events", ev_in, [xn, zn, dn, ok_n, g_start])
+        quiet = ca.Function("kink_quiet", ev_in, [x, z, d, ca.MX(1), gc_in])
+        fire = ca.Function.if_else("kink_fire", events, quiet)
 
         zs, res, gc = self._settle_fun(z, ca.vertcat(x, p, d, ua, du, a))
         gn, c = gc[:ng], gc[ng:]
         en = c > 0.5
-        ok = (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
-            ca.sum1(ca.fabs(zs) <= np.finfo(float).max) == nz)  # (NaN compares false)
-        fired = count(en * (sdir * gp <= 0) * (sdir * gn > 0)) > 0
-        pending = count(en * cond * (sdir * gn > 0)) > 0
-        adv = ok * (1 - fired) * (1 - pending)
-        xe, ze, ge = advance(adv, x, zs, p, d, uc, du, a, h, ub, b)
-        crossed = count(en * (sdir * gn <= 0) * (sdir * ge > 0)) > 0
-        ins = [x, z, gp, go, act, p, d, ua, uc, du, ub, a, h, b]
+        crossed_k = en * (sdir * gp <= 0) * (sdir * gn > 0)
+        mask_k = ca.if_else(count(crossed_k) > 0, crossed_k, en * cond * (sdir * gn > 0))
+        has_ev = count(mask_k) > 0
+        xs_, zs_, ds_, ok_ev, gs = fire(has_ev, mask_k, x, zs, gc, p, d, ua, uc, du, a)
+        adv = consistent(res, zs) * ok_ev
+        g0, en0 = gs[:ng], gs[ng:] > 0.5
+        xe, ze, ge = advance(adv, xs_, zs_, p, ds_, uc, du, a, h, ub, b)
+        crossed = count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
+        ins = [x, z, gp, d, go, act, p, ua, uc, du, ub, a, h, b]
         work = ca.Function("kink_work", ins, [
             ca.if_else(adv, xe, x), ca.if_else(adv, ze, z), ca.if_else(adv, ge, gp),
-            adv * (1 - crossed), xe, ze, ge, zs, gn, c, ca.if_else(adv, 2 * crossed, 1)])
-        skip = ca.Function("kink_skip", ins, [x, z, gp, ca.MX(0), x, z, ca.MX.zeros(ng),
-                                              z, ca.MX.zeros(ng), ca.MX.zeros(ng), ca.MX(3)])
+            ca.if_else(adv, ds_, d), adv * (1 - crossed),
+            xe, ze, ge, xs_, zs_, ds_, gs, mask_k, ca.if_else(adv, 2 * crossed, 1)])
+        skip = ca.Function("kink_skip", ins, [
+            x, z, gp, d, ca.MX(0), x, z, ca.MX.zeros(ng), x, z, d, ca.MX.zeros(2 * ng),
+            ca.MX.zeros(ng), ca.MX(3)])
         body = ca.Function.if_else("kink_body", work, skip)
         step = ca.Function("kink_step", ins, body(go * act, *ins))
         K = KINK_RUN
-        chain = step.mapaccum("kink_chain", K, 4)
-        x0, z0, g0 = S("x0", nx), S("z0", nz), S("g0", ng)
+        chain = step.mapaccum("kink_chain", K, 5)
+        x0, z0, g0_ = S("x0", nx), S("z0", nz), S("g0", ng)
         W = S("W", 4 * nu + 4, K)
         rows = np.cumsum([0, 1, nu, nu, nu, nu, 1, 1, 1])
         ACT, UA, UC, DU, UB, A, H, B = (W[rows[i]:rows[i + 1], :] for i in range(8))
-        out = chain(x0, z0, g0, 1, ACT, ca.repmat(p, 1, K), ca.repmat(d, 1, K), UA, UC, DU,
-                    UB, A, H, B)
-        return ca.Function("kinks", [x0, z0, g0, p, d, W], [ca.vertcat(*out[4:])])
+        out = chain(x0, z0, g0_, d, 1, ACT, ca.repmat(p, 1, K), UA, UC, DU, UB, A, H, B)
+        return ca.Function("kinks", [x0, z0, g0_, p, d, W], [ca.vertcat(*out[5:])])
+
+    def _kink_rows(self) -> np.ndarray:
+        """Row offsets of a run's result (:meth:`_build_kinks`): the state, unknowns and
+        guards at a segment's end; the state, unknowns, discretes, guards and conditions
+        where its integration starts; the events fired at its kink; the flag."""
+        nx, nz, nd, ng = len(self.x_names), len(self.z_names), len(self.d_names), self._n_guards
+        return np.cumsum([0, nx, nz, ng, nx, nz, nd, 2 * ng, ng, 1])
 
     def _guard_map(self, k: int) -> ca.Function:
         """The guards at ``k`` points (``p``, ``d`` and ``du`` shared by the points)."""
@@ -946,13 +1003,11 @@ class CompiledModel:
         the event loop has something to do. Per segment the loop spends ~100 us of
         Python on the time event and the call, and a UDDS run has ~900 such segments.
 
-        Returns ``(n, R, crossed)``: the number of segments taken; the call's result
-        (rows: the states, implicit unknowns, guards at each segment's end, then the
-        implicit unknowns, guards and conditions after its kink; a column per segment);
-        and for segment ``si + n`` either None (the loop takes it from its kink) or True:
-        its kink fired nothing and a guard crossed inside it, so the loop locates the
-        event from R's column ``n``. A failed call takes nothing (the loop's own calls
-        retry)."""
+        Returns ``(n, R, crossed)``: the number of segments taken; the call's result (a
+        column per segment, rows :meth:`_kink_rows`); and for segment ``si + n`` either
+        None (the loop takes it from its kink) or True: the run took its kink (and the
+        events there) and a guard crossed inside it, so the loop locates the event from
+        R's column ``n``. A failed call takes nothing (the loop's own calls retry)."""
         try:
             with solver_output():
                 R = self._kinks(x, zz, g_prev, p, d, W[:, si:si + KINK_RUN].ravel(order="F"))[0]
@@ -1130,8 +1185,8 @@ class CompiledModel:
                          else (None, None, None))
         # the rows of a run's result: states, implicit unknowns, guards at the segments'
         # ends; implicit unknowns, guards and conditions after their kinks
-        kr = np.cumsum([0, len(x), len(zz), self._n_guards, len(zz), self._n_guards,
-                        self._n_guards])
+        kr = self._kink_rows()
+        ng = self._n_guards
         try:
             du_prev = du
             g_end = None
@@ -1144,29 +1199,35 @@ class CompiledModel:
                     g_prev = (g_end[0] if g_end is not None
                               else self._guards(x, zz, p, d, u_a, du_prev, a))
                     n, R, crossed = self._kink_run(si, x, zz, g_prev, p, d, W)
+                    D = R[kr[5]:kr[6]] if R is not None else None  # discretes after each kink
+                    for col in range(n + bool(crossed)):  # the kinks' events, in order
+                        for e in np.flatnonzero(R[kr[7]:kr[8], col]):
+                            log.append(self._log_entry(edges[si + col], self.event_names[e],
+                                                       D[:, col - 1] if col else d, D[:, col]))
                     if n:  # the segments taken; those ending on an output time recorded
                         k = np.flatnonzero(on_out[si:si + n])
                         c = slice(len(rec_t), len(rec_t) + len(k))
                         s_ = si + k
-                        for r, v in enumerate((R[kr[0]:kr[1], k], R[kr[1]:kr[2], k],
-                                               d[:, None], UA[s_].T + DU[s_].T * (
-                                                   edges[s_ + 1] - edges[s_]), DU[s_].T)):
+                        for r, v in enumerate((R[kr[0]:kr[1], k], R[kr[1]:kr[2], k], D[:, k],
+                                               UA[s_].T + DU[s_].T * (edges[s_ + 1] - edges[s_]),
+                                               DU[s_].T)):
                             rec[rows[r]:rows[r + 1], c] = v
                         rec_t.extend(edges[s_ + 1])
                         j += len(k)
                         si += n
                         last = R[:, n - 1]
-                        x, zz = last[kr[0]:kr[1]], last[kr[1]:kr[2]]
-                        g_end, du_prev = (last[kr[2]:kr[3]], last[kr[5]:kr[6]] > 0.5), DU[si - 1]
+                        x, zz, d = last[kr[0]:kr[1]], last[kr[1]:kr[2]], last[kr[5]:kr[6]]
+                        g_end = (last[kr[2]:kr[3]], last[kr[6] + ng:kr[7]] > 0.5)
+                        du_prev = DU[si - 1]
                         if not crossed and (n == KINK_RUN or si == n_seg):
                             continue  # (the next segment may start another run)
                         a, b = edges[si], edges[si + 1]
                         u_a, du = UA[si], DU[si]
-                    if crossed:
-                        col = R[:, n]
                 g_known = g_end  # guards at the current point, when already evaluated
-                if crossed:  # the run's time event at a: nothing fired
-                    zz, g_known = col[kr[3]:kr[4]], (col[kr[4]:kr[5]], col[kr[5]:kr[6]] > 0.5)
+                if crossed:  # the run took the kink at a (and its events)
+                    col = R[:, n]
+                    x, zz, d = col[kr[3]:kr[4]], col[kr[4]:kr[5]], col[kr[5]:kr[6]]
+                    g_known = (col[kr[6]:kr[6] + ng], col[kr[6] + ng:kr[7]] > 0.5)
                 elif nu and not np.array_equal(du, du_prev):
                     # time event: an input's slope jumps at a table breakpoint, so
                     # algebraic variables (and guards) may jump: re-initialise, fire

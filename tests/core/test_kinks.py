@@ -27,6 +27,7 @@ from fchv_dae.core import (
     der,
 )
 from fchv_dae.core.casadi_backend import KINK_RUN
+from fchv_dae.errors import TerminalEventError
 from fchv_dae.simulation import VEHICLE_OPTIONS, cached_model
 
 needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
@@ -34,19 +35,24 @@ needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler 
 
 class Load(OnePort):
     """Constant-power load ``v*i = on*p_ref`` switched off above 20 W and on again below
-    15 W (events inside segments), counting the table kinks where ``p_ref`` turns
-    upwards (events at kinks: the guard is the input's slope)."""
+    15 W (events inside segments). At table kinks (the guards are the input's slope):
+    "rise" where ``p_ref`` turns upwards (counted, and the energy state reset), "steep"
+    where its slope jumps above 8 W/s, which arms "disarm", a condition-guarded event
+    that then fires in the same instant (a second round of events), and, when
+    ``limit`` is given, a terminal event where the slope falls below ``-limit``."""
 
     v = Variable(10.0, "V", "voltage drop p - n")
     p_ref = Input(unit="W", description="power asked")
     on = Discrete(1, "1", "load connected")
     rises = Discrete(0, "1", "times the power asked turned upwards")
-    e = Variable(0.0, "J", "energy taken")
+    armed = Discrete(0, "1", "set by a steep rise, cleared at once")
+    e = Variable(0.0, "J", "energy taken since the last rise")
     slope = Variable(0.0, "W/s", "rate of the power asked")
 
-    def __init__(self, with_events=True, **kw):
+    def __init__(self, with_events=True, limit=None, **kw):
         super().__init__(**kw)
         object.__setattr__(self, "_with_events", with_events)
+        object.__setattr__(self, "_limit", limit)
 
     def equations(self):
         return super().equations() + [sp.Eq(self.v * self.i, self.on * self.p_ref),
@@ -56,16 +62,21 @@ class Load(OnePort):
     def events(self):
         if not self._with_events:
             return []
-        return [When("off", self.p_ref - 20.0, +1, {self.on: 0}),
-                When("on", 15.0 - self.p_ref, +1, {self.on: 1}),
-                When("rise", self.slope, +1, {self.rises: self.rises + 1})]
+        ev = [When("off", self.p_ref - 20.0, +1, {self.on: 0}),
+              When("on", 15.0 - self.p_ref, +1, {self.on: 1}),
+              When("rise", self.slope, +1, {self.rises: self.rises + 1}, {self.e: 0.0}),
+              When("steep", self.slope - 8.0, +1, {self.armed: 1}),
+              When("disarm", self.p_ref, +1, {self.armed: 0}, condition=sp.Eq(self.armed, 1))]
+        if self._limit is not None:
+            ev.append(When("limit", self.slope + self._limit, -1, terminal="too steep"))
+        return ev
 
 
-def _load_model(with_events):
+def _load_model(with_events, limit=None):
     """The load behind 10 V and 1 ohm, asked a random 1 Hz table between 5 and 24.9 W
     (below the 25 W where v*i = P loses its solution)."""
-    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0), load=Load(with_events),
-               gnd=Ground())
+    s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0),
+               load=Load(with_events, limit), gnd=Ground())
     s.connect(s.src.p, s.r.p)
     s.connect(s.r.n, s.load.p)
     s.connect(s.load.n, s.src.n, s.gnd.p)
@@ -106,16 +117,38 @@ def test_runs_give_the_loops_own_numbers(with_events, monkeypatch):
     m.simulate(t)  # (compiles the library)
     assert m._kinks is not None
     seen = _count(m, monkeypatch)
+    loop_kinks = []
+    time_event = m._time_event
+    monkeypatch.setattr(m, "_time_event", lambda *a, **k: loop_kinks.append(1) or
+                        time_event(*a, **k))
     on = m.simulate(t)
+    n_loop = len(loop_kinks)
     monkeypatch.setattr(m, "_kinks", None)
     off = m.simulate(t)
     assert identical(on, off)
     if with_events:
-        names = set(on["event_guard"].values)
-        assert names == {"off", "on", "rise"}, names
-        assert seen["stop1"] and seen["stop2"], seen  # (events at kinks, inside segments)
+        names = list(on["event_guard"].values)
+        assert set(names) == {"off", "on", "rise", "steep", "disarm"}, names
+        # kinks with one round of events taken in runs (the loop saw fewer kinks than
+        # there were rises), those with two stopping them (1), crossings inside
+        # segments (2)
+        assert seen["stop1"] and seen["stop2"] and seen["taken"] > 40, seen
+        assert n_loop < names.count("rise"), (n_loop, names.count("rise"))
     else:
         assert seen["taken"] == 119 and seen["calls"] == 8, seen  # (all but the first)
+
+
+@needs_cc
+def test_a_terminal_event_at_a_kink_stops_the_run_as_before(monkeypatch):
+    m, t = _load_model(True, limit=12.0)
+    with pytest.raises(TerminalEventError) as on:
+        m.simulate(t)
+    monkeypatch.setattr(m, "_kinks", None)
+    with pytest.raises(TerminalEventError) as off:
+        m.simulate(t)
+    assert str(on.value) == str(off.value) and "too steep" in str(on.value)
+    assert on.value.time == off.value.time == float(round(on.value.time))  # (a kink)
+    assert identical(on.value.partial, off.value.partial)
 
 
 def _runs(veh, cycle, monkeypatch, **kw):
@@ -137,10 +170,11 @@ def test_runs_give_the_loops_own_numbers_on_udds(monkeypatch):
     on, off, seen = _runs(fd.vehicles.paper_fchv(), "UDDS", monkeypatch)
     assert identical(on, off)
     assert on.attrs["n_events"] == 396
-    # most segments taken in runs, and every way a run ends met: a full run, an event
-    # at a kink (1), a crossing inside a segment (2), a segment the loop takes (3)
-    assert seen["taken"] > 600
-    assert all(seen[k] for k in ("full", "stop1", "stop2", "stop3")), seen
+    # most segments taken in runs (the kinks' events too: none needs a second round),
+    # and the other ways a run ends met: a full run, a crossing inside a segment (2),
+    # a segment the loop takes (3)
+    assert seen["taken"] > 750
+    assert all(seen[k] for k in ("full", "stop2", "stop3")), seen
 
 
 @needs_cc
