@@ -15,11 +15,11 @@ output times are uniform, one call returns up to ``SolverOptions.chunk`` of them
 evaluated at every returned point in one mapped call (in the integrator's own call
 where it is compiled: :meth:`CompiledModel._integrate_grid`); elsewhere one call
 reaches the next output time or segment end. Where a 1 Hz table changes slope every
-second (UDDS: 963 segments), compiled models take runs of up to :data:`KINK_RUN` such
-segments in one call (:meth:`CompiledModel._kink_run`): each kink's re-initialisation,
-the segment's integration and its guards, with the loop's own numbers, stopped where
-the loop has work (an event), so that the Python of ~100 us per segment is paid once
-per run. A failed call is retried at half
+second (UDDS: 963 segments), runs of up to :data:`KINK_RUN` such segments are one call
+(:meth:`CompiledModel._kink_run`; the Rosenbrock method): each kink's
+re-initialisation and its events, the segment's integration and its guards, with the
+loop's own numbers, stopped where the loop has more to do, so that the Python of ~100
+us per segment is paid once per run. A failed call is retried at half
 length before the run fails; a failure that an interrupt (Ctrl-C, SIGTERM)
 caused is not retried, and interrupts are delivered between solver calls only
 (:mod:`fchv_dae.core.interrupts`). The hot CasADi functions are called through
@@ -472,15 +472,19 @@ class CompiledModel:
         to ``options.chunk``: a vehicle run uses them all) with its stepper, the
         re-initialisation and the guards, in one library kept beside the cache entry
         (:func:`fchv_dae.core.codegen.compiled_library`); what does not compile stays on
-        the virtual machine."""
-        if self._library_tried or not (self.options.jit and self.options.method == "rosenbrock"):
+        the virtual machine, where the runs of kink segments (:meth:`_build_kinks`) are
+        built too (UDDS without a compiler: 2.34 -> 2.12 s, the same Dataset)."""
+        if self._library_tried or self.options.method != "rosenbrock":
             return
         # one thread compiles, the others wait for it (else they build integrators on the
         # virtual machine that the compiled ones never replace); an interrupt during the
         # compile leaves the library to the next run, as when it was never tried
         with self._library_lock:
             if not self._library_tried:
-                self._load_library()
+                if self.options.jit:
+                    self._load_library()
+                if self._kinks is None and self._settle is not None and self.u_names:
+                    self._kinks = _Buffered(self._build_kinks(self._build_integrator(1)))
                 self._library_tried = True
 
     def _load_library(self) -> None:

@@ -72,7 +72,7 @@ class Load(OnePort):
         return ev
 
 
-def _load_model(with_events, limit=None):
+def _load_model(with_events, limit=None, jit=True):
     """The load behind 10 V and 1 ohm, asked a random 1 Hz table between 5 and 24.9 W
     (below the 25 W where v*i = P loses its solution)."""
     s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0),
@@ -82,7 +82,7 @@ def _load_model(with_events, limit=None):
     s.connect(s.load.n, s.src.n, s.gnd.p)
     t = np.arange(0.0, 121.0)
     s.load.set_table("p_ref", t, np.random.default_rng(7).uniform(5.0, 24.9, t.size))
-    return compile_model(s, SolverOptions(jit=True)), t
+    return compile_model(s, SolverOptions(jit=jit)), t
 
 
 def identical(a, b):
@@ -110,10 +110,11 @@ def _count(m, monkeypatch):
     return seen
 
 
-@needs_cc
-@pytest.mark.parametrize("with_events", [True, False])
-def test_runs_give_the_loops_own_numbers(with_events, monkeypatch):
-    m, t = _load_model(with_events)
+@pytest.mark.parametrize("with_events, jit", [
+    pytest.param(True, True, marks=needs_cc), pytest.param(False, True, marks=needs_cc),
+    (True, False)])  # (jit=False: the runs on the virtual machine)
+def test_runs_give_the_loops_own_numbers(with_events, jit, monkeypatch):
+    m, t = _load_model(with_events, jit=jit)
     m.simulate(t)  # (compiles the library)
     assert m._kinks is not None
     seen = _count(m, monkeypatch)
