@@ -574,21 +574,33 @@ class CompiledModel:
     def _build_fire(self) -> ca.Function:
         """The actions of the events in ``mask`` (one entry per event), applied as
         :meth:`_fire` applies them, then the assignments:
-        ``(mask, x, zz, p, d, u, du, t) -> (d, x)``."""
+        ``(mask, x, zz, p, d, u, du, t) -> (d, x)``. Each entry an action sets is taken
+        where its event fired and it changes the value, a later event's over an earlier
+        one's, by an exact selection (CasADi's arithmetic ``if_else`` turns -0.0 into
+        0.0); the entries an action leaves alone are not looked at."""
         sizes = (len(self.x_names), len(self.z_names), len(self.p_names), len(self.d_names),
                  len(self.u_names), len(self.u_names), 1)
-        syms = [ca.SX.sym(n, k) for n, k in zip(("x", "zz", "p", "d", "u", "du", "t"), sizes,
+        args = [ca.MX.sym(n, k) for n, k in zip(("x", "zz", "p", "d", "u", "du", "t"), sizes,
                                                 strict=True)]
-        mask = ca.SX.sym("mask", self._n_guards)
-        x, d = syms[0], syms[3]
-        d_new, x_new = d, x
+        mask = ca.MX.sym("mask", self._n_guards)
+        x, d = args[0], args[3]
+        d_new = [d[i] for i in range(sizes[3])]
+        x_new = [x[i] for i in range(sizes[0])]
+        sx_args = [ca.SX.sym(n, k) for n, k in zip("xzpdueT", sizes, strict=True)]
         for k, f in enumerate(self.action_funs):  # (in event order: a later one wins)
-            dk, xk = f(*syms)
-            d_new = ca.if_else(mask[k] * (dk != d), dk, d_new)
-            x_new = ca.if_else(mask[k] * (xk != x), xk, x_new)
+            dk_sx, xk_sx = f(*sx_args)  # which entries the action sets at all
+            dk, xk = f(*args)
+            for new, old, out, out_sx, old_sx in ((d_new, d, dk, dk_sx, sx_args[3]),
+                                                  (x_new, x, xk, xk_sx, sx_args[0])):
+                for i in range(len(new)):
+                    if not ca.is_equal(out_sx[i], old_sx[i]):
+                        new[i] = ca.if_else(mask[k] * (out[i] != old[i]), out[i], new[i],
+                                            True)
+        d_out = ca.vertcat(*d_new) if d_new else ca.MX(0, 1)
         if self.assign_fun is not None:
-            d_new = self.assign_fun(d_new, syms[2])
-        return ca.Function("fire", [mask, *syms], [d_new, x_new])
+            d_out = self.assign_fun(d_out, args[2])
+        return ca.Function("fire", [mask, *args], [d_out, ca.vertcat(*x_new) if x_new
+                                                    else ca.MX(0, 1)])
 
     def _build_kinks(self, integ: ca.Function) -> ca.Function:
         """Up to :data:`KINK_RUN` consecutive input segments in one call, each as the
@@ -670,9 +682,12 @@ class CompiledModel:
         xe, ze, ge = advance(adv, xs_, zs_, p, ds_, uc, du, a, h, ub, b)
         crossed = count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
         ins = [x, z, gp, d, go, act, p, ua, uc, du, ub, a, h, b]
+        def pick(c, a_, b_):  # exact (an arithmetic if_else turns -0.0 into 0.0)
+            return ca.if_else(c, a_, b_, True)
+
         work = ca.Function("kink_work", ins, [
-            ca.if_else(adv, xe, x), ca.if_else(adv, ze, z), ca.if_else(adv, ge, gp),
-            ca.if_else(adv, ds_, d), adv * (1 - crossed),
+            pick(adv, xe, x), pick(adv, ze, z), pick(adv, ge, gp), pick(adv, ds_, d),
+            adv * (1 - crossed),
             xe, ze, ge, xs_, zs_, ds_, gs, mask_k, ca.if_else(adv, 2 * crossed, 1)])
         skip = ca.Function("kink_skip", ins, [
             x, z, gp, d, ca.MX(0), x, z, ca.MX.zeros(ng), x, z, d, ca.MX.zeros(2 * ng),
@@ -988,9 +1003,10 @@ class CompiledModel:
         here = tout[np.minimum(jb, n - 1)]
         nxt = tout[np.minimum(jb + 1, n - 1)]
         on_out = (jb < n) & (here == b)
-        ok = ((b - a <= self.options.max_segment) & (a < b - 1e-14 * scale) & (
-            (on_out & ((jb + 1 >= n) | (nxt > b + 1e-12 * scale)))
-            | ((jb < n) & (here > b + 1e-12 * scale))))
+        ok = ((b - a <= self.options.max_segment) & (a < b - 1e-14 * scale)
+              & (np.searchsorted(tout, a, side="right") >= jb)  # (no output inside)
+              & ((on_out & ((jb + 1 >= n) | (nxt > b + 1e-12 * scale)))
+                 | ((jb < n) & (here > b + 1e-12 * scale))))
         ok[0] = False  # (no time event at the start)
         ok[1:] &= np.any(DU[1:] != DU[:-1], axis=1)
         # the loop's own numbers: u_at(t) = u_a + du * (t - a), h = b - a
@@ -1195,14 +1211,17 @@ class CompiledModel:
             du_prev = du
             g_end = None
             si = 0
+            no_run_before = 0  # (after a failed run: its segments are the loop's)
             while si < n_seg:
                 a, b = edges[si], edges[si + 1]
                 u_a, du = UA[si], DU[si]
                 crossed = None
-                if W is not None and W[0, si] and j == jb[si]:
+                if W is not None and W[0, si] and j == jb[si] and si >= no_run_before:
                     g_prev = (g_end[0] if g_end is not None
                               else self._guards(x, zz, p, d, u_a, du_prev, a))
                     n, R, crossed = self._kink_run(si, x, zz, g_prev, p, d, W)
+                    if R is None:
+                        no_run_before = si + KINK_RUN
                     D = R[kr[5]:kr[6]] if R is not None else None  # discretes after each kink
                     for col in range(n + bool(crossed)):  # the kinks' events, in order
                         for e in np.flatnonzero(R[kr[7]:kr[8], col]):

@@ -16,6 +16,7 @@ import sympy as sp
 import fchv_dae as fd
 from fchv_dae.components.electrical import ConstantVoltage, Ground, OnePort, Resistor
 from fchv_dae.core import (
+    Component,
     Discrete,
     Input,
     SolverOptions,
@@ -152,6 +153,57 @@ def test_a_terminal_event_at_a_kink_stops_the_run_as_before(monkeypatch):
     assert identical(on.value.partial, off.value.partial)
 
 
+@needs_cc
+@pytest.mark.parametrize("extra", [[10.5], [3.25, 40.5, 41.75]])
+def test_an_output_time_inside_a_segment_is_the_loops(extra, monkeypatch):
+    # (found by review: a segment with an output time inside, after one without, was
+    # taken in a run and the output skipped)
+    m, t = _load_model(True)
+    t = np.sort(np.concatenate([t, extra]))
+    m.simulate(t)
+    seen = _count(m, monkeypatch)
+    on = m.simulate(t)
+    monkeypatch.setattr(m, "_kinks", None)
+    off = m.simulate(t)
+    assert list(on.time.values) == list(t)
+    assert identical(on, off) and seen["taken"] > 40
+
+
+class SignedZero(Component):
+    """An implicit unknown through ``atan2(sg, -1)``, which is -pi for ``sg = -0.0`` and
+    pi for ``sg = 0.0`` (found by review: the runs' arithmetic selections turned the
+    discrete's -0.0 into 0.0)."""
+
+    x = Variable(0.0, "s", "state")
+    y = Variable(0.0, "1", "implicit unknown")
+    u = Input(unit="1", description="input")
+    sg = Discrete(-0.0, "1", "a signed zero")
+
+    def equations(self):
+        return [sp.Eq(self.y**3 + self.y, self.u + sp.atan2(self.sg, -1)),
+                sp.Eq(der(self.x), self.y)]
+
+
+@needs_cc
+def test_a_signed_zero_is_kept(monkeypatch):
+    s = System("s", c=SignedZero())
+    t = np.arange(0.0, 21.0)
+    u = np.random.default_rng(1).uniform(0.0, 3.0, t.size)
+    s.c.set_table("u", t, u)
+    m = compile_model(s, SolverOptions(jit=True))
+    m.simulate(t)
+    seen = _count(m, monkeypatch)
+    on = m.simulate(t)
+    monkeypatch.setattr(m, "_kinks", None)
+    off = m.simulate(t)
+    assert seen["taken"] == 19
+    # atan2(-0.0, -1) = -pi at every output time (the Dataset keeps the discrete as an
+    # integer, and identical() would not see the sign of a zero)
+    y = on["c.y"].values
+    np.testing.assert_allclose(y**3 + y - u, -np.pi, rtol=0, atol=1e-9)
+    assert identical(on, off)
+
+
 def _runs(veh, cycle, monkeypatch, **kw):
     """The Dataset with runs and without them, and what the runs did."""
     m = cached_model(veh, VEHICLE_OPTIONS)
@@ -179,15 +231,15 @@ def test_runs_give_the_loops_own_numbers_on_udds(monkeypatch):
 
 
 @needs_cc
-@pytest.mark.parametrize("step", [2.0, 0.5])
+@pytest.mark.parametrize("step", [2.0, 0.5, 1.5])
 def test_runs_with_other_output_steps(step, monkeypatch):
     # 2 s: every other segment ends between output times (taken, not recorded);
-    # 0.5 s: an output time inside every 1-s segment (none taken)
+    # 0.5 s: an output time inside every 1-s segment (none taken); 1.5 s: one in every
+    # third (found by review: the run went on into such a segment and failed)
     on, off, seen = _runs(fd.vehicles.paper_fchv(), "HWFET", monkeypatch, output_step=step)
     assert identical(on, off)
-    if step == 2.0:
-        assert seen["taken"] > 400, seen
-    else:
+    assert seen["taken"] > {2.0: 400, 0.5: -1, 1.5: 100}[step], seen
+    if step == 0.5:
         assert seen["calls"] == 0, seen
 
 
