@@ -156,6 +156,17 @@ SETTLE_MAX_UNKNOWNS = 20
 KINK_RUN = 16
 
 
+def _select(c, a, b):
+    """``a`` where ``c`` else ``b``, exactly: a Switch between the two values, given as
+    its inputs (CasADi's arithmetic ``if_else`` turns -0.0 into 0.0, and its
+    short-circuit form re-evaluates the expressions of ``a`` and ``b`` in its branches)."""
+    n = a.size1()
+    va, vb = ca.MX.sym("a", n), ca.MX.sym("b", n)
+    pick = ca.Function.if_else(f"select{n}", ca.Function("first", [va, vb], [va]),
+                               ca.Function("second", [va, vb], [vb]))
+    return pick(c, a, b)
+
+
 class _Buffered:
     """A CasADi Function evaluated through its buffer (``Function.buffer()``).
 
@@ -594,8 +605,7 @@ class CompiledModel:
                                                   (x_new, x, xk, xk_sx, sx_args[0])):
                 for i in range(len(new)):
                     if not ca.is_equal(out_sx[i], old_sx[i]):
-                        new[i] = ca.if_else(mask[k] * (out[i] != old[i]), out[i], new[i],
-                                            True)
+                        new[i] = _select(mask[k] * (out[i] != old[i]), out[i], new[i])
         d_out = ca.vertcat(*d_new) if d_new else ca.MX(0, 1)
         if self.assign_fun is not None:
             d_out = self.assign_fun(d_out, args[2])
@@ -682,11 +692,9 @@ class CompiledModel:
         xe, ze, ge = advance(adv, xs_, zs_, p, ds_, uc, du, a, h, ub, b)
         crossed = count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
         ins = [x, z, gp, d, go, act, p, ua, uc, du, ub, a, h, b]
-        def pick(c, a_, b_):  # exact (an arithmetic if_else turns -0.0 into 0.0)
-            return ca.if_else(c, a_, b_, True)
-
         work = ca.Function("kink_work", ins, [
-            pick(adv, xe, x), pick(adv, ze, z), pick(adv, ge, gp), pick(adv, ds_, d),
+            _select(adv, xe, x), _select(adv, ze, z), _select(adv, ge, gp),
+            _select(adv, ds_, d),
             adv * (1 - crossed),
             xe, ze, ge, xs_, zs_, ds_, gs, mask_k, ca.if_else(adv, 2 * crossed, 1)])
         skip = ca.Function("kink_skip", ins, [
