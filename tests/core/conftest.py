@@ -50,11 +50,16 @@ def hyst():
 def counted_steps(model):
     """Within the block ``model``'s integrators are called the usual CasADi way (an
     evaluation through a buffer keeps no statistics) and counted: yields a dict of
-    ``calls``, ``steps`` and ``rejected`` steps. For a model on the virtual machine
+    ``calls``, ``steps`` and ``rejected`` steps (the model's runs of kink segments off:
+    the loop makes their integrator calls). For a model on the virtual machine
     (``jit=False``: a compiled integrator keeps no statistics either; it takes the
     same steps)."""
     count = {"calls": 0, "steps": 0, "rejected": 0}
     build = model._integrator
+    # the runs of kink segments call the same integrator inside their own Function:
+    # left out here, so that the loop makes (and counts) those calls itself
+    model._compile_library()
+    kinks, model._kinks = model._kinks, None
 
     def counted(k):
         f = build(k).f
@@ -74,3 +79,4 @@ def counted_steps(model):
         yield count
     finally:
         del model._integrator
+        model._kinks = kinks
