@@ -430,6 +430,8 @@ class CompiledModel:
         self._settle = _Buffered(self._settle_fun) if self._settle_fun is not None else None
         # runs of table-kink segments in one call (:meth:`_kink_run`; compiled only)
         self._kinks: _Buffered | None = None
+        # a kink the loop takes itself, in one call (:meth:`_time_event`)
+        self._kink: _Buffered | None = None
         self._library_tried = False  # (the C library: :meth:`_compile_library`)
         self._library_lock = threading.Lock()
         self._actions = [_Buffered(f) for f in self.action_funs]
@@ -447,7 +449,7 @@ class CompiledModel:
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
-                "_kinks", "_library_tried", "_library_lock")
+                "_kinks", "_kink", "_library_tried", "_library_lock")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -495,7 +497,10 @@ class CompiledModel:
                 if self.options.jit:
                     self._load_library()
                 if self._kinks is None and self._settle is not None and self.u_names:
-                    self._kinks = _Buffered(self._build_kinks(self._build_integrator(1)))
+                    kink = self._build_kink()
+                    self._kinks = _Buffered(self._build_kinks(self._build_integrator(1), kink))
+                    if self._n_guards:
+                        self._kink = _Buffered(kink)
                 self._library_tried = True
 
     def _load_library(self) -> None:
@@ -519,8 +524,11 @@ class CompiledModel:
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
             if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
-                funcs.append(("kinks", lambda: self._build_kinks(integ(1))))
+                kink = self._build_kink()
+                funcs.append(("kinks", lambda: self._build_kinks(integ(1), kink)))
                 tag += f"-k{KINK_RUN}"
+                if self._n_guards:
+                    funcs.append(("kink", lambda: kink))
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         n_s = len(sizes)
         for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
@@ -532,7 +540,7 @@ class CompiledModel:
         # guards and re-initialisation, no runs of kinks)
         rest = dict(zip([n for n, _ in funcs[2 * n_s:]], built[2 * n_s:], strict=True))
         for name, attr in (("guards_conds", "_gc"), ("settle", "_settle"),
-                           ("kinks", "_kinks")):
+                           ("kinks", "_kinks"), ("kink", "_kink")):
             if rest.get(name) is not None:
                 setattr(self, attr, _Buffered(rest[name]))
 
@@ -612,47 +620,25 @@ class CompiledModel:
         return ca.Function("fire", [mask, *args], [d_out, ca.vertcat(*x_new) if x_new
                                                     else ca.MX(0, 1)])
 
-    def _build_kinks(self, integ: ca.Function) -> ca.Function:
-        """Up to :data:`KINK_RUN` consecutive input segments in one call, each as the
-        event loop takes a segment that is one integrator call (:meth:`_kink_run`): the
-        table kink at its start re-initialised (the one-call solve of
-        :meth:`_build_settle`); the events the kink fires (the guards its jump crosses,
-        else the condition-guarded ones on their firing side) applied
-        (:meth:`_build_fire`) and the unknowns solved again, when that is all the loop's
-        cascade would do (no terminal event among them, none firing after them); the
-        segment integrated by ``integ`` (one output point) and its guards evaluated at
-        the end. Anything else (a solve that misses the tolerance, a second round of
-        events) stops the run at that kink, for the loop. Scaling, inputs and times are
-        the numbers the loop itself uses, so the results are those of its own calls, to
-        the bit.
-
-        ``(x0, z0, g0, p, d, W) -> R``: the state before the first kink and the guards
-        there, and ``W`` a column per segment (:meth:`_kink_table`: 1 for a segment to
-        take, else 0, the inputs at the kink, at the integration's start, their slopes
-        and the inputs at the end, the segment's start, length and end). ``R``, a column
-        per segment (rows: :meth:`_kink_rows`): the state, implicit unknowns and guards at
-        its end; the state, unknowns, discretes, guards and conditions where its
-        integration starts (after the kink's events); the events fired at the kink; and
-        a flag: 0 taken, 1 stopped at the kink (the loop handles it), 2 taken and a guard
-        crossed (the loop locates the event), 3 not reached. One packed argument and
-        result: per call the Python around it is what this saves."""
+    def _build_kink(self) -> ca.Function:
+        """A table kink as the loop's :meth:`_time_event` takes it, in one call: the
+        one-call re-initialisation (:meth:`_build_settle`), then the events it fires (one
+        round: the guards the jump crosses, else the condition-guarded ones on their
+        firing side; :meth:`_build_fire`) and the unknowns solved again.
+        ``(x, zz, g_old, p, d, u, uc, du, t) -> (x, zz, d, gc, fired, ok)``: the point
+        after the kink, the guards and conditions where the integration starts
+        (at ``uc``, the loop's ``u_at(t)``, after events; else those of the solve),
+        which events fired, and ``ok`` 0 where the loop must take the kink itself (a
+        solve that misses the tolerance, a terminal event, a second round)."""
         nx, nz, nu, ng = len(self.x_names), len(self.z_names), len(self.u_names), self._n_guards
         npar, nd = len(self.p_names), len(self.d_names)
-        sx, sz = ca.DM(self._x_scale), ca.DM(self._z_scale)
         sdir = ca.DM(self.event_dir.reshape(-1, 1))
         cond = ca.DM(self.event_has_cond.astype(float).reshape(-1, 1))
         term = ca.DM(np.array([bool(t) for t in self.terminal], dtype=float).reshape(-1, 1))
         S = ca.MX.sym
-        x, z, gp, go, act = S("x", nx), S("z", nz), S("gp", ng), S("go"), S("act")
+        x, z, gp = S("x", nx), S("z", nz), S("gp", ng)
         p, d = S("p", npar), S("d", nd)
-        ua, uc, du, ub = S("ua", nu), S("uc", nu), S("du", nu), S("ub", nu)
-        a, h, b = S("a"), S("h"), S("b")
-        seg = [x, z, p, d, uc, du, a, h, ub, b]
-        r = integ(x0=x / sx, z0=z / sz, p=ca.vertcat(p, d, uc, du, a, h))
-        x1, z1 = r["xf"] * sx, r["zf"] * sz
-        run = ca.Function("kink_run", seg, [x1, z1, self.guard_fun(x1, z1, p, d, ub, du, b)])
-        hold = ca.Function("kink_hold", seg, [x, z, ca.MX.zeros(ng)])
-        advance = ca.Function.if_else("kink_segment", run, hold)
+        ua, uc, du, a = S("ua", nu), S("uc", nu), S("du", nu), S("a")
 
         def count(mask):  # how many entries hold (0 for none)
             return ca.sum1(mask) if mask.numel() else ca.MX(0)
@@ -688,6 +674,54 @@ class CompiledModel:
         has_ev = count(mask_k) > 0
         xs_, zs_, ds_, ok_ev, gs = fire(has_ev, mask_k, x, zs, gc, p, d, ua, uc, du, a)
         adv = consistent(res, zs) * ok_ev
+        return ca.Function("kink", [x, z, gp, p, d, ua, uc, du, a],
+                           [xs_, zs_, ds_, gs, mask_k, adv])
+
+    def _build_kinks(self, integ: ca.Function, kink: ca.Function) -> ca.Function:
+        """Up to :data:`KINK_RUN` consecutive input segments in one call, each as the
+        event loop takes a segment that is one integrator call (:meth:`_kink_run`): the
+        table kink at its start re-initialised (the one-call solve of
+        :meth:`_build_settle`); the events the kink fires (the guards its jump crosses,
+        else the condition-guarded ones on their firing side) applied
+        (:meth:`_build_fire`) and the unknowns solved again, when that is all the loop's
+        cascade would do (no terminal event among them, none firing after them); the
+        segment integrated by ``integ`` (one output point) and its guards evaluated at
+        the end. Anything else (a solve that misses the tolerance, a second round of
+        events) stops the run at that kink, for the loop. Scaling, inputs and times are
+        the numbers the loop itself uses, so the results are those of its own calls, to
+        the bit. ``kink``: :meth:`_build_kink`.
+
+        ``(x0, z0, g0, p, d, W) -> R``: the state before the first kink and the guards
+        there, and ``W`` a column per segment (:meth:`_kink_table`: 1 for a segment to
+        take, else 0, the inputs at the kink, at the integration's start, their slopes
+        and the inputs at the end, the segment's start, length and end). ``R``, a column
+        per segment (rows: :meth:`_kink_rows`): the state, implicit unknowns and guards at
+        its end; the state, unknowns, discretes, guards and conditions where its
+        integration starts (after the kink's events); the events fired at the kink; and
+        a flag: 0 taken, 1 stopped at the kink (the loop handles it), 2 taken and a guard
+        crossed (the loop locates the event), 3 not reached. One packed argument and
+        result: per call the Python around it is what this saves."""
+        nx, nz, nu, ng = len(self.x_names), len(self.z_names), len(self.u_names), self._n_guards
+        npar, nd = len(self.p_names), len(self.d_names)
+        sx, sz = ca.DM(self._x_scale), ca.DM(self._z_scale)
+        sdir = ca.DM(self.event_dir.reshape(-1, 1))
+        S = ca.MX.sym
+        x, z, gp, go, act = S("x", nx), S("z", nz), S("gp", ng), S("go"), S("act")
+        p, d = S("p", npar), S("d", nd)
+        ua, uc, du, ub = S("ua", nu), S("uc", nu), S("du", nu), S("ub", nu)
+        a, h, b = S("a"), S("h"), S("b")
+        seg = [x, z, p, d, uc, du, a, h, ub, b]
+        r = integ(x0=x / sx, z0=z / sz, p=ca.vertcat(p, d, uc, du, a, h))
+        x1, z1 = r["xf"] * sx, r["zf"] * sz
+        run = ca.Function("kink_run", seg, [x1, z1, self.guard_fun(x1, z1, p, d, ub, du, b)])
+        hold = ca.Function("kink_hold", seg, [x, z, ca.MX.zeros(ng)])
+        advance = ca.Function.if_else("kink_segment", run, hold)
+
+        def count(mask):  # how many entries hold (0 for none)
+            return ca.sum1(mask) if mask.numel() else ca.MX(0)
+
+        # the kink (:meth:`_build_kink`), then the segment
+        xs_, zs_, ds_, gs, mask_k, adv = kink(x, z, gp, p, d, ua, uc, du, a)
         g0, en0 = gs[:ng], gs[ng:] > 0.5
         xe, ze, ge = advance(adv, xs_, zs_, p, ds_, uc, du, a, h, ub, b)
         crossed = count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
@@ -1508,6 +1542,20 @@ class CompiledModel:
         the new point when nothing fired (else None)."""
         if g_old is None:
             g_old = self._guards(x, zz, p, d, u, du_old, te)
+        if self._kink is not None:  # the kink and its events in one call, where it can
+            try:
+                with solver_output():
+                    x1, z1, d1, gc, fired, ok = self._kink(x, zz, g_old, p, d, u,
+                                                           u + du_new * (te - te), du_new, [te])
+            except RuntimeError as exc:
+                interrupts.check_failure(exc)
+                ok = [0.0]
+            interrupts.check()
+            if ok[0]:
+                for e in np.flatnonzero(fired):
+                    log.append(self._log_entry(te, self.event_names[e], d, d1))
+                k = self._n_guards
+                return x1, z1, d1, (gc[:k], gc[k:] > 0.5)
         zz, known = self._settle_guards(zz, x, p, d, u, du_new, te)
         if not self.event_names:
             return x, zz, d, None

@@ -263,3 +263,34 @@ def test_a_failed_run_leaves_the_segments_to_the_loop(monkeypatch):
     ds = fd.simulate(veh, "HWFET")
     assert len(calls) > 30
     assert identical(ds, ref)
+
+
+@needs_cc
+@pytest.mark.parametrize("limit", [None, 12.0])
+def test_the_loops_own_kinks_in_one_call(limit, monkeypatch):
+    # at an output step of 0.5 s no segment is taken in a run: every kink is the loop's
+    # (_time_event), in one compiled call where that is all it does (one round of
+    # events), else the loop's own steps (two rounds; a terminal event)
+    m, t = _load_model(True, limit=limit)
+    t = np.arange(0.0, 120.25, 0.5)
+    m.simulate(t[:3])  # (compiles the library)
+    calls, kink = [], m._kink
+    monkeypatch.setattr(m, "_kink", lambda *a: calls.append(1) or kink(*a))
+    monkeypatch.setattr(m, "_kink_run", lambda *a: pytest.fail("a run was taken"))
+
+    def sim():
+        try:
+            return m.simulate(t)
+        except TerminalEventError as exc:
+            return exc
+
+    on = sim()
+    n_on = len(calls)
+    monkeypatch.setattr(m, "_kink", None)
+    off = sim()
+    assert n_on > (50 if limit is None else 3)
+    if limit is None:
+        assert identical(on, off)
+    else:  # (the terminal event: the same error, at the same kink, the same partial run)
+        assert str(on) == str(off) and on.time == off.time
+        assert identical(on.partial, off.partial)
