@@ -449,7 +449,7 @@ class CompiledModel:
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
-                "_kinks", "_kink", "_library_tried", "_library_lock")
+                "_kinks", "_kink", "_kink_fun", "_library_tried", "_library_lock")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -497,7 +497,7 @@ class CompiledModel:
                 if self.options.jit:
                     self._load_library()
                 if self._kinks is None and self._settle is not None and self.u_names:
-                    kink = self._build_kink()
+                    kink = self._kink_function()
                     self._kinks = _Buffered(self._build_kinks(self._build_integrator(1), kink))
                     if self._n_guards:
                         self._kink = _Buffered(kink)
@@ -524,11 +524,11 @@ class CompiledModel:
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
             if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
-                kink = self._build_kink()
-                funcs.append(("kinks", lambda: self._build_kinks(integ(1), kink)))
+                funcs.append(("kinks", lambda: self._build_kinks(integ(1),
+                                                                 self._kink_function())))
                 tag += f"-k{KINK_RUN}"
                 if self._n_guards:
-                    funcs.append(("kink", lambda: kink))
+                    funcs.append(("kink", self._kink_function))
         built = compiled_library(funcs, folder, f"{key}-{tag}" if key else tag)
         n_s = len(sizes)
         for n, C, S in zip(sizes, built[:n_s], built[n_s:2 * n_s], strict=True):
@@ -619,6 +619,15 @@ class CompiledModel:
             d_out = self.assign_fun(d_out, args[2])
         return ca.Function("fire", [mask, *args], [d_out, ca.vertcat(*x_new) if x_new
                                                     else ca.MX(0, 1)])
+
+    def _kink_function(self) -> ca.Function:
+        """:meth:`_build_kink`, built once per model when first needed (a library loaded
+        from the cache needs none: building it took 30 ms of every process's first
+        run); the runs, the C library and the virtual machine share it."""
+        f = self.__dict__.get("_kink_fun")
+        if f is None:
+            f = self._kink_fun = self._build_kink()
+        return f
 
     def _build_kink(self) -> ca.Function:
         """A table kink as the loop's :meth:`_time_event` takes it, in one call: the
