@@ -46,6 +46,7 @@ at the firing-side bracket end is needed, not only the root estimate.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import pickle
@@ -160,11 +161,16 @@ def _select(c, a, b):
     """``a`` where ``c`` else ``b``, exactly: a Switch between the two values, given as
     its inputs (CasADi's arithmetic ``if_else`` turns -0.0 into 0.0, and its
     short-circuit form re-evaluates the expressions of ``a`` and ``b`` in its branches)."""
-    n = a.size1()
+    return _selector(a.size1())(c, a, b)
+
+
+@functools.cache
+def _selector(n: int) -> ca.Function:
+    """The Switch of :func:`_select` for ``n`` entries (one per size: each is generated
+    as C once, however many selections use it)."""
     va, vb = ca.MX.sym("a", n), ca.MX.sym("b", n)
-    pick = ca.Function.if_else(f"select{n}", ca.Function("first", [va, vb], [va]),
+    return ca.Function.if_else(f"select{n}", ca.Function("first", [va, vb], [va]),
                                ca.Function("second", [va, vb], [vb]))
-    return pick(c, a, b)
 
 
 class _Buffered:
