@@ -164,6 +164,11 @@ def _select(c, a, b):
     return _selector(a.size1())(c, a, b)
 
 
+def _count(mask):
+    """How many entries of an MX 0/1 vector hold (0 for an empty one)."""
+    return ca.sum1(mask) if mask.numel() else ca.MX(0)
+
+
 @functools.cache
 def _selector(n: int) -> ca.Function:
     """The Switch of :func:`_select` for ``n`` entries (one per size: each is generated
@@ -434,7 +439,8 @@ class CompiledModel:
         self._out_maps: dict[int, _Buffered] = {}
         self._gc = _Buffered(self._gc_fun)
         self._settle = _Buffered(self._settle_fun) if self._settle_fun is not None else None
-        # runs of table-kink segments in one call (:meth:`_kink_run`; compiled only)
+        # runs of table-kink segments in one call (:meth:`_kink_run`; compiled, or on the
+        # virtual machine: :meth:`_compile_library`)
         self._kinks: _Buffered | None = None
         # a kink the loop takes itself, in one call (:meth:`_time_event`)
         self._kink: _Buffered | None = None
@@ -655,9 +661,6 @@ class CompiledModel:
         p, d = S("p", npar), S("d", nd)
         ua, uc, du, a = S("ua", nu), S("uc", nu), S("du", nu), S("a")
 
-        def count(mask):  # how many entries hold (0 for none)
-            return ca.sum1(mask) if mask.numel() else ca.MX(0)
-
         def consistent(res, zz):  # the loop's test of a solve (NaN compares false)
             return (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
                 ca.sum1(ca.fabs(zz) <= np.finfo(float).max) == nz)
@@ -666,15 +669,15 @@ class CompiledModel:
         gc_in, mask = S("gc", 2 * ng), S("mask", ng)
         ev_in = [mask, x, z, gc_in, p, d, ua, uc, du, a]
         dn, xn = self._build_fire()(mask, x, z, p, d, ua, du, a)
-        changed = (count(dn != d) + count(xn != x)) > 0
+        changed = (_count(dn != d) + _count(xn != x)) > 0
         par_s = S("par", nx + npar + nd + 2 * nu + 1)
         solve = ca.Function("kink_solve", [z, par_s, gc_in], list(self._settle_fun(z, par_s)))
         keep = ca.Function("kink_keep", [z, par_s, gc_in], [z, ca.MX.zeros(nz), gc_in])
         zn, res_n, gc_n = ca.Function.if_else("kink_resolve", solve, keep)(
             changed, z, ca.vertcat(xn, p, dn, ua, du, a), gc_in)
         ok_n = ca.if_else(changed, consistent(res_n, zn), 1)
-        again = count((gc_n[ng:] > 0.5) * cond * (sdir * gc_n[:ng] > 0)) > 0
-        ok_n = ok_n * (1 - again) * (1 - (count(mask * term) > 0))
+        again = _count((gc_n[ng:] > 0.5) * cond * (sdir * gc_n[:ng] > 0)) > 0
+        ok_n = ok_n * (1 - again) * (1 - (_count(mask * term) > 0))
         # the guards where the integration starts (the loop evaluates them at u_at(a))
         g_start = self._gc_fun(ca.vertcat(xn, zn, p, dn, uc, du, a))
         events = ca.Function("kink_events", ev_in, [xn, zn, dn, ok_n, g_start])
@@ -685,8 +688,8 @@ class CompiledModel:
         gn, c = gc[:ng], gc[ng:]
         en = c > 0.5
         crossed_k = en * (sdir * gp <= 0) * (sdir * gn > 0)
-        mask_k = ca.if_else(count(crossed_k) > 0, crossed_k, en * cond * (sdir * gn > 0))
-        has_ev = count(mask_k) > 0
+        mask_k = ca.if_else(_count(crossed_k) > 0, crossed_k, en * cond * (sdir * gn > 0))
+        has_ev = _count(mask_k) > 0
         xs_, zs_, ds_, ok_ev, gs = fire(has_ev, mask_k, x, zs, gc, p, d, ua, uc, du, a)
         adv = consistent(res, zs) * ok_ev
         return ca.Function("kink", [x, z, gp, p, d, ua, uc, du, a],
@@ -732,14 +735,11 @@ class CompiledModel:
         hold = ca.Function("kink_hold", seg, [x, z, ca.MX.zeros(ng)])
         advance = ca.Function.if_else("kink_segment", run, hold)
 
-        def count(mask):  # how many entries hold (0 for none)
-            return ca.sum1(mask) if mask.numel() else ca.MX(0)
-
         # the kink (:meth:`_build_kink`), then the segment
         xs_, zs_, ds_, gs, mask_k, adv = kink(x, z, gp, p, d, ua, uc, du, a)
         g0, en0 = gs[:ng], gs[ng:] > 0.5
         xe, ze, ge = advance(adv, xs_, zs_, p, ds_, uc, du, a, h, ub, b)
-        crossed = count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
+        crossed = _count(en0 * (sdir * g0 <= 0) * (sdir * ge > 0)) > 0
         ins = [x, z, gp, d, go, act, p, ua, uc, du, ub, a, h, b]
         work = ca.Function("kink_work", ins, [
             _select(adv, xe, x), _select(adv, ze, z), _select(adv, ge, gp),
@@ -1257,12 +1257,10 @@ class CompiledModel:
         record(t0, x, zz, d, u, du)
         runs = self._uniform_runs(tout)
         n_seg = len(edges) - 1
-        # runs of table-kink segments in one call (compiled models with inputs)
+        # runs of table-kink segments in one call (models with inputs and the one-call solve)
         W, jb, on_out = (self._kink_table(edges, tout, UA, DU) if self._kinks is not None
                          else (None, None, None))
-        # the rows of a run's result: states, implicit unknowns, guards at the segments'
-        # ends; implicit unknowns, guards and conditions after their kinks
-        kr = self._kink_rows()
+        kr = self._kink_rows()  # (the rows of a run's result)
         ng = self._n_guards
         try:
             du_prev = du
@@ -1281,9 +1279,8 @@ class CompiledModel:
                         no_run_before = si + KINK_RUN
                     D = R[kr[5]:kr[6]] if R is not None else None  # discretes after each kink
                     for col in range(n + bool(crossed)):  # the kinks' events, in order
-                        for e in np.flatnonzero(R[kr[7]:kr[8], col]):
-                            log.append(self._log_entry(edges[si + col], self.event_names[e],
-                                                       D[:, col - 1] if col else d, D[:, col]))
+                        self._log_fired(log, edges[si + col], R[kr[7]:kr[8], col],
+                                        D[:, col - 1] if col else d, D[:, col])
                     if n:  # the segments taken; those ending on an output time recorded
                         k = np.flatnonzero(on_out[si:si + n])
                         c = slice(len(rec_t), len(rec_t) + len(k))
@@ -1553,8 +1550,9 @@ class CompiledModel:
     def _time_event(self, te, x, zz, p, d, u, du_old, du_new, log, g_old=None):
         """Input slope jump at ``te``; ``g_old``: the guards just before it, if known.
 
-        Returns ``(x, zz, d, known)`` with ``known`` the guards and enabled flags at
-        the new point when nothing fired (else None)."""
+        Returns ``(x, zz, d, known)`` with ``known`` the guards and enabled flags where
+        the integration starts, when known: after one round of events taken in one
+        compiled call (:meth:`_build_kink`), or when nothing fired; else None."""
         if g_old is None:
             g_old = self._guards(x, zz, p, d, u, du_old, te)
         if self._kink is not None:  # the kink and its events in one call, where it can
@@ -1567,8 +1565,7 @@ class CompiledModel:
                 ok = [0.0]
             interrupts.check()
             if ok[0]:
-                for e in np.flatnonzero(fired):
-                    log.append(self._log_entry(te, self.event_names[e], d, d1))
+                self._log_fired(log, te, fired, d, d1)
                 k = self._n_guards
                 return x1, z1, d1, (gc[:k], gc[k:] > 0.5)
         zz, known = self._settle_guards(zz, x, p, d, u, du_new, te)
@@ -1599,6 +1596,12 @@ class CompiledModel:
             x, zz, d = self._fire(list(fire), te, x, zz, p, d, u, du, log)
         self._raise(f"event iteration did not settle after {self.options.max_event_iterations}"
                     " rounds (the guards keep firing each other)", te, d, x, zz, p, u, du)
+
+    def _log_fired(self, log, te, fired, d_old, d_new) -> None:
+        """The log entries of a compiled kink's events (``fired``: one 0/1 entry per
+        event), in event order as :meth:`_fire` writes them."""
+        for e in np.flatnonzero(fired):
+            log.append(self._log_entry(te, self.event_names[e], d_old, d_new))
 
     def _primary(self):
         for k, n in enumerate(self.d_names):
