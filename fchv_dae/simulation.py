@@ -30,7 +30,16 @@ from .vehicles import resolve_path
 #: balance 1.0e-6 on UDDS, at the limit of issue #13's 1e-6);
 #: event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
-VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6, jit=True)
+#: A call from a drive cycle's table kink starts with a 3 ms step (on a 1-s segment;
+#: choice, measured): the driver's feed-forward jump there excites the tyre slip mode
+#: (-1000 1/s, a 1 ms time constant), and the Rosenbrock method's own estimate of the
+#: first step was too long, rejected 4.3 times per call (UDDS's first 400 kink calls:
+#: 4,432 steps + 1,730 rejected; with 3 ms 5,095 + 253). Runs (medians of 7,
+#: alternating): UDDS -13 %, HWFET -11 %, WLTC 3b -15 %, hydrogen within 2e-9; 2-4.5 ms
+#: all alike, 1 ms and 10 ms 5-8 % slower than 3 ms; NEDC's kinks start grid calls
+#: (unchanged: the same first step there was 3.5 % slower).
+VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6, jit=True,
+                                kink_step0=3e-3)
 
 def check_params(model, params: dict | None, system=None
                  ) -> tuple[dict[str, float], dict[str, float]]:

@@ -114,6 +114,12 @@ class SolverOptions:
         index reduction turns singular took 18 s to report it, at 2,000 1.8 s.
     max_event_iterations : limit of cascaded events at one time instant.
     max_events : limit of events over a run (protects against chattering).
+    kink_step0 : first step of an integration that starts at an input table's kink
+        (an input's slope jumps there), as a fraction of the call's interval (the
+        Rosenbrock method's ``step0``; the segments of a 1 Hz table are 1 s long);
+        None: the integrator's own estimate, as for every other call. A fast mode
+        the jump excites decides the best value, so the model's user sets it (the
+        vehicle: :data:`fchv_dae.simulation.VEHICLE_OPTIONS`). Ignored by IDAS.
     """
 
     method: str = "rosenbrock"
@@ -126,11 +132,17 @@ class SolverOptions:
     max_num_steps: int = 2000
     max_event_iterations: int = 50
     max_events: int = 100000
+    kink_step0: float | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ParameterError(f"SolverOptions.method = {self.method!r} is not an integrator "
                                  f"here; use one of {', '.join(METHODS)}")
+        k = self.kink_step0
+        if k is not None and not (isinstance(k, (int, float)) and 0 < k < 1):
+            raise ParameterError(f"SolverOptions.kink_step0 = {k!r} is not a fraction of an "
+                                 "interval; give a number in (0, 1), or None for the "
+                                 "integrator's own estimate")
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -155,6 +167,9 @@ NEWTON_ABSTOL = 1e-10
 SETTLE_MAX_UNKNOWNS = 20
 #: Most input segments one call of :meth:`CompiledModel._build_kinks` takes.
 KINK_RUN = 16
+#: The key of the integrator of a call from a table kink (``SolverOptions.kink_step0``)
+#: among the integrators by number of output points.
+KINK = "kink"
 
 
 def _select(c, a, b):
@@ -426,10 +441,12 @@ class CompiledModel:
     def _make_solvers(self) -> None:
         """The integrators and the Newton solvers (CasADi plugins: rebuilt, not
         stored, by the disk cache; KINSOL cannot be deserialised)."""
-        self._integrators: dict[int, _Buffered] = {}  # by number of output points
+        # by number of output points, and KINK: the one-point integrator of a call that
+        # starts at a table kink (:meth:`_build_integrator`)
+        self._integrators: dict[int | str, _Buffered] = {}
         # the same integrators with the guards at their output points in one compiled
         # call (:meth:`_integrate_grid`); absent on the virtual machine
-        self._steppers: dict[int, _Buffered] = {}
+        self._steppers: dict[int | str, _Buffered] = {}
         # IDACalcIC can fail its line search on an already consistent point; the
         # initial values handed to IDAS are always consistent (Newton solve after
         # each event, IDAS's own end values otherwise), so a second integrator that
@@ -479,8 +496,9 @@ class CompiledModel:
             A[:, cols].ravel(order="F") for A in (D, U, DU, T)]
         return F(*args)[0].reshape(n, -1).T[:, :k]
 
-    def _integrator(self, k: int) -> _Buffered:
-        """The integrator over scaled time [0, 1] returning ``k`` equally spaced points
+    def _integrator(self, k: int | str) -> _Buffered:
+        """The integrator over scaled time [0, 1] returning ``k`` equally spaced points,
+        or the one-point integrator of a call from a table kink (``k`` = :data:`KINK`)
         (built on first use; compiled to C with the other sizes, see
         :meth:`_compile_library`)."""
         F = self._integrators.get(k)
@@ -510,7 +528,8 @@ class CompiledModel:
                     self._load_library()
                 if self._kinks is None and self._settle is not None and self.u_names:
                     kink = self._kink_function()
-                    self._kinks = _Buffered(self._build_kinks(self._build_integrator(1), kink))
+                    self._kinks = _Buffered(self._build_kinks(
+                        self._build_integrator(self._kink_key), kink))
                     if self._n_guards:
                         self._kink = _Buffered(kink)
                 self._library_tried = True
@@ -519,13 +538,16 @@ class CompiledModel:
         from . import model_cache
         from .codegen import compiled_library
 
-        sizes = sorted({1, *(g for g in GRID_SIZES if g <= self.options.chunk)})
+        sizes: list[int | str] = sorted({1, *(g for g in GRID_SIZES
+                                              if g <= self.options.chunk)})
+        if self._kink_key == KINK:
+            sizes.append(KINK)
         key = self._cache_key
         folder = model_cache.cache_dir() if key else None
         tag = "dae" + "-".join(map(str, sizes))
-        plain: dict[int, ca.Function] = {}  # built only when generated or run on the VM
+        plain: dict[int | str, ca.Function] = {}  # built only when generated or run on the VM
 
-        def integ(n: int) -> ca.Function:  # (one object per size, so its code is
+        def integ(n: int | str) -> ca.Function:  # (one object per size, so its code is
             if n not in plain:  # generated once for the integrator and its stepper)
                 plain[n] = self._build_integrator(n)
             return plain[n]
@@ -536,7 +558,7 @@ class CompiledModel:
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
             if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
-                funcs.append(("kinks", lambda: self._build_kinks(integ(1),
+                funcs.append(("kinks", lambda: self._build_kinks(integ(self._kink_key),
                                                                  self._kink_function())))
                 tag += f"-k{KINK_RUN}"
                 if self._n_guards:
@@ -583,8 +605,9 @@ class CompiledModel:
         gc = self._gc_fun(ca.vertcat(par[:ns], z, par[ns:]))
         return ca.Function("settle", [zs, par], [z, g(z, par), gc])
 
-    def _build_stepper(self, integ: ca.Function, k: int) -> ca.Function:
-        """``integ`` (``k`` output points) and the guards at its points in one Function:
+    def _build_stepper(self, integ: ca.Function, key: int | str) -> ca.Function:
+        """``integ`` (``k`` output points; :data:`KINK`: one) and the guards at its
+        points in one Function:
         ``(x0, z0, P, U, T) -> (xf, zf, G)`` (states and implicit unknowns scaled as
         the integrator takes them, :attr:`_x_scale`, :attr:`_z_scale`), ``U`` and ``T``
         the inputs and times at the points (given, so that the guards see the numbers
@@ -592,6 +615,7 @@ class CompiledModel:
         197 us per UDDS call)."""
         nx, nz, nu = len(self.x_names), len(self.z_names), len(self.u_names)
         npar, nd = len(self.p_names), len(self.d_names)
+        k = 1 if key == KINK else key
         x0, z0 = ca.MX.sym("x0", nx), ca.MX.sym("z0", nz)
         P = ca.MX.sym("P", npar + nd + 2 * nu + 2)
         U, T = ca.MX.sym("U", nu, k), ca.MX.sym("T", 1, k)
@@ -600,7 +624,7 @@ class CompiledModel:
         Z = r["zf"] * ca.repmat(ca.DM(self._z_scale), 1, k) if nz else r["zf"]
         p, d, du = P[:npar], P[npar:npar + nd], P[npar + nd + nu:npar + nd + 2 * nu]
         G = self._guard_map(k)(X, Z, p, d, U, du, T)
-        return ca.Function(f"step{k}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
+        return ca.Function(f"step{key}", [x0, z0, P, U, T], [r["xf"], r["zf"], G])
 
     def _build_fire(self) -> ca.Function:
         """The actions of the events in ``mask`` (one entry per event), applied as
@@ -771,13 +795,22 @@ class CompiledModel:
         """The guards at ``k`` points (``p``, ``d`` and ``du`` shared by the points)."""
         return self.guard_fun.map(f"guards{k}", "serial", k, [2, 3, 5], [])
 
-    def _build_integrator(self, k: int, calc_ic: bool = True) -> ca.Function:
+    @property
+    def _kink_key(self) -> int | str:
+        """The integrator of a call from a table kink: its own (:data:`KINK`) where
+        ``options.kink_step0`` gives its first step, else the one-point integrator."""
+        o = self.options
+        return KINK if o.kink_step0 is not None and o.method == "rosenbrock" else 1
+
+    def _build_integrator(self, k: int | str, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
-        grid = 1.0 if k == 1 else [i / k for i in range(1, k + 1)]
+        grid = [i / k for i in range(1, k + 1)] if isinstance(k, int) and k > 1 else 1.0
         if self.options.method == "idas":
             return ca.integrator(name, "idas", self._dae, 0.0, grid,
                                  dict(self._iopts, calc_ic=calc_ic))
-        return ca.integrator(name, "rosenbrock", self._dae, 0.0, grid, self._iopts)
+        opts = (dict(self._iopts, step0=self.options.kink_step0) if k == KINK
+                else self._iopts)
+        return ca.integrator(name, "rosenbrock", self._dae, 0.0, grid, opts)
 
     @property
     def flat(self) -> FlatSystem:
@@ -974,12 +1007,14 @@ class CompiledModel:
         raise cls(f"{msg}; mode {self._mode(d)}; suspicious variables: {bad}",
                   time=float(t), mode=self._mode(d), variables=bad)
 
-    def _integrate(self, x, zz, p, d, u0, du, t0, h, u1, t1):
+    def _integrate(self, x, zz, p, d, u0, du, t0, h, u1, t1, kink=False):
         """One integrator call over ``[t0, t0 + h]``: the state there and the guards at
         its end (``u1``, ``t1``: the inputs and the time the event loop gives the end).
-        The guards are part of the call, so a failure in them counts as the step's."""
+        The guards are part of the call, so a failure in them counts as the step's.
+        ``kink``: the call starts at a table kink (its integrator: :attr:`_kink_key`)."""
         try:
-            X, Z, G = self._integrate_grid(x, zz, p, d, u0, du, t0, h, 1, u1, [t1])
+            X, Z, G = self._integrate_grid(x, zz, p, d, u0, du, t0, h,
+                                           self._kink_key if kink else 1, u1, [t1])
             return X[:, 0], (Z[:, 0] if self.z_names else zz), G[:, 0]
         except RuntimeError as exc:
             interrupts.check_failure(exc)
@@ -1019,7 +1054,8 @@ class CompiledModel:
 
     def _integrate_grid(self, x, zz, p, d, u0, du, t0, h, k, U, ts):
         """One integrator call over ``[t0, t0 + h]`` returning ``k`` equally spaced
-        points (1 or one of :data:`GRID_SIZES`): the states, the implicit unknowns and
+        points (1 or one of :data:`GRID_SIZES`; :data:`KINK`: one point, the integrator
+        of a call from a table kink): the states, the implicit unknowns and
         the guards there, a column per point (``U``, ``ts``: the inputs and times the
         event loop gives the points). Through the compiled stepper when there is one
         (:meth:`_build_stepper`), else the integrator and then the guards (the same
@@ -1037,6 +1073,7 @@ class CompiledModel:
             else:
                 (xf, zf), g = integ(xs, zs, P)[:2], None
         interrupts.check()
+        k = 1 if k == KINK else k
         X = xf.reshape(k, len(x)).T * sc
         Z = (zf.reshape(k, len(zz)).T * self._z_scale[:, None] if self.z_names
              else np.zeros((0, k)))
@@ -1301,6 +1338,7 @@ class CompiledModel:
                         a, b = edges[si], edges[si + 1]
                         u_a, du = UA[si], DU[si]
                 g_known = g_end  # guards at the current point, when already evaluated
+                from_kink = False  # (does the next call start at this segment's table kink?)
                 if crossed:  # the run took the kink at a (and its events)
                     col = R[:, n]
                     x, zz, d = col[kr[3]:kr[4]], col[kr[4]:kr[5]], col[kr[5]:kr[6]]
@@ -1312,6 +1350,7 @@ class CompiledModel:
                     x, zz, d, g_known = self._time_event(
                         a, x, zz, p, d, u_a, du_prev, du, log,
                         g_old=g_end[0] if g_end is not None else None)
+                    from_kink = True
                 du_prev = du
                 tc = a
 
@@ -1347,6 +1386,7 @@ class CompiledModel:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
                             k = 0  # retry this stretch one output step at a time
                     if k >= 2:
+                        from_kink = False
                         i = self._first_crossing(g0, G, en)  # (k: no guard crossed)
                         if i:  # the points before the first crossing are kept
                             record_block(ts[:i], X[:, :i], Z[:, :i], d, U[:, :i], du)
@@ -1365,7 +1405,7 @@ class CompiledModel:
                         t1 = target if h == target - tc else tc + h
                         try:
                             x1, zz1, g1 = self._integrate(x, zz, p, d, uc, du, tc, h,
-                                                          u_at(t1), t1)
+                                                          u_at(t1), t1, kink=from_kink)
                             break
                         except RuntimeError as exc:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
@@ -1377,6 +1417,7 @@ class CompiledModel:
                                 continue
                             self._raise(f"{self._failed(exc)} on [{tc:.6g}, {tc + h:.6g}] s",
                                         tc, d, x, zz, p, uc, du)
+                    from_kink = False
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
                         tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)

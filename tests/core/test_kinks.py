@@ -73,7 +73,7 @@ class Load(OnePort):
         return ev
 
 
-def _load_model(with_events, limit=None, jit=True):
+def _load_model(with_events, limit=None, jit=True, kink_step0=None):
     """The load behind 10 V and 1 ohm, asked a random 1 Hz table between 5 and 24.9 W
     (below the 25 W where v*i = P loses its solution)."""
     s = System("s", src=ConstantVoltage(V=10.0), r=Resistor(R=1.0),
@@ -83,7 +83,7 @@ def _load_model(with_events, limit=None, jit=True):
     s.connect(s.load.n, s.src.n, s.gnd.p)
     t = np.arange(0.0, 121.0)
     s.load.set_table("p_ref", t, np.random.default_rng(7).uniform(5.0, 24.9, t.size))
-    return compile_model(s, SolverOptions(jit=jit)), t
+    return compile_model(s, SolverOptions(jit=jit, kink_step0=kink_step0)), t
 
 
 def identical(a, b):

@@ -35,11 +35,11 @@ def test_retry_path_reraises_an_interrupt(monkeypatch, grid):
     real = getattr(m, name)
     calls = []
 
-    def interrupted_once(*args):
+    def interrupted_once(*args, **kwargs):
         calls.append(args)
         if len(calls) == 1:
             raise RuntimeError(INTERRUPT_TEXT)
-        return real(*args)
+        return real(*args, **kwargs)
 
     monkeypatch.setattr(m, name, interrupted_once)
     t = np.linspace(0.0, 1.0, 11) if grid else np.array([0.0, 1.0])
