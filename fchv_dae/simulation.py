@@ -24,11 +24,20 @@ from .errors import CycleWarning, OutputError, ParameterError, TraceWarning, Win
 from .metrics import compute_metrics
 from .vehicles import resolve_path
 
-#: Solver settings for vehicles: 1e-6 relative keeps the energy balance closed
-#: to 8e-10 on NEDC and 2e-9 on UDDS (the core's default 1e-10 is for analytic
-#: test circuits; 3e-6 was 5 % faster, balance 8e-8 on UDDS; 1e-5 15 % faster,
-#: balance 1.0e-6 on UDDS, at the limit of issue #13's 1e-6);
-#: event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
+#: Solver settings for vehicles. Relative tolerance 3e-6 (choice, measured against
+#: the same runs at 1e-8 on the 8 packaged cycles and 4 unseen ones, two random 1 Hz
+#: traces of 1,500 s, one of 2,500 s, UDDS twice): hydrogen within 1.2e-7 of the
+#: reference on the packaged cycles (4.3e-6 on one random trace, an event moved), the
+#: SOC trace within 7e-7, the same events, the energy balance closed to 1.7e-7 at
+#: worst (UDDS twice; 1.2e-7 UDDS), under issue #13's 1e-6 with a 6x margin. At 1e-6
+#: (hydrogen within 2.6e-7, SOC 9e-8, balance 3.9e-8) the runs took 4-13 % longer
+#: (3e-6 against 1e-6, alternating, medians of 7: NEDC -4 %, UDDS -13 %, HWFET -9 %,
+#: WLTC 3b -10 %); 5e-6 was 3-7 % faster again, balance 3.1e-7 (UDDS twice); 1e-5
+#: closed it to only 1.0e-6 on UDDS (an earlier session). IDAS (``method="idas"``) needs
+#: 1e-6 for that accuracy: at 3e-6 its balance closes to 1.0e-5 (ECE15) and its
+#: hydrogen is 2.2e-5 off (WLTC 3a). The core's default 1e-10 is for analytic test
+#: circuits.
+#: Event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
 #: A call from a drive cycle's table kink starts with a 3 ms step (on a 1-s segment;
 #: choice, measured): the driver's feed-forward jump there excites the tyre slip mode
@@ -38,7 +47,7 @@ from .vehicles import resolve_path
 #: alternating): UDDS -13 %, HWFET -11 %, WLTC 3b -15 %, hydrogen within 2e-9; 2-4.5 ms
 #: all alike, 1 ms and 10 ms 5-8 % slower than 3 ms; NEDC's kinks start grid calls
 #: (unchanged: the same first step there was 3.5 % slower).
-VEHICLE_OPTIONS = SolverOptions(reltol=1e-6, abstol=1e-8, event_tol=1e-6, jit=True,
+VEHICLE_OPTIONS = SolverOptions(reltol=3e-6, abstol=1e-8, event_tol=1e-6, jit=True,
                                 kink_step0=3e-3)
 
 def check_params(model, params: dict | None, system=None

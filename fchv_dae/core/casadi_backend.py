@@ -75,7 +75,7 @@ class SolverOptions:
         iteration). A one-step method starts every segment at full order, so the
         restarts at events and table kinks cost nothing extra. ``"idas"``: SUNDIALS'
         variable-order BDF, restarted at order 1 with a small step after each
-        event. On the paper vehicle at the vehicle tolerances the Rosenbrock method
+        event. On the paper vehicle at reltol 1e-6 the Rosenbrock method
         took 3x fewer steps (NEDC 8,200 against ~27,000, both before the vehicle's
         states declared nominal values; 4,400 now) and is 8-20x more accurate per
         segment: it closes the energy balance to 8e-10 (NEDC) and 2e-9 (UDDS), IDAS

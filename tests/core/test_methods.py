@@ -63,8 +63,10 @@ def test_paper_vehicle_same_answer_under_both_methods():
     veh = fd.vehicles.paper_fchv()
     cyc = fd.cycles.get("ECE15")
     ros = fd.simulate(veh, cyc).attrs
+    # (IDAS at reltol 1e-6: the vehicle's 3e-6 is the Rosenbrock method's choice, at which
+    # IDAS closes the balance to only 1.0e-5 here)
     idas = fd.simulate(veh, cyc, options=dataclasses.replace(VEHICLE_OPTIONS, method="idas",
-                                                              jit=False)).attrs
+                                                              jit=False, reltol=1e-6)).attrs
     assert ros["h2_consumed_g"] == pytest.approx(idas["h2_consumed_g"], rel=1e-4)
     assert ros["soc_final"] == pytest.approx(idas["soc_final"], abs=1e-5)
     assert ros["n_events"] == idas["n_events"]
@@ -83,8 +85,9 @@ def test_paper_vehicle_runs_under_idas(cycle):
     from fchv_dae.simulation import VEHICLE_OPTIONS
 
     veh = fd.vehicles.paper_fchv()
+    # (IDAS at reltol 1e-6, as in the test above: at the vehicle's 3e-6 it is 2.2e-5 off)
     idas = fd.simulate(veh, cycle, options=dataclasses.replace(VEHICLE_OPTIONS, method="idas",
-                                                                jit=False)).attrs
+                                                                jit=False, reltol=1e-6)).attrs
     ros = fd.simulate(veh, cycle).attrs
     assert idas["h2_consumed_g"] == pytest.approx(ros["h2_consumed_g"], rel=1e-5)
     assert idas["n_events"] == ros["n_events"]
