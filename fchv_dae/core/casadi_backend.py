@@ -512,7 +512,9 @@ class CompiledModel:
     def _compile_library(self) -> None:
         """Compile the model's hot functions to C, once per process (a run starts here):
         every integrator size a run uses (1 output point, and the :data:`GRID_SIZES` up
-        to ``options.chunk``: a vehicle run uses them all) with its stepper, the
+        to ``options.chunk``: a vehicle run uses them all; with ``options.kink_step0``
+        the one-point integrator of calls from a table kink, :data:`KINK`, too) with its
+        stepper, the
         re-initialisation and the guards, in one library kept beside the cache entry
         (:func:`fchv_dae.core.codegen.compiled_library`); what does not compile stays on
         the virtual machine, where the runs of kink segments (:meth:`_build_kinks`) are
