@@ -58,7 +58,8 @@ def main():
 
     from fchv_dae.simulation import VEHICLE_OPTIONS
 
-    idas = dataclasses.replace(VEHICLE_OPTIONS, method="idas", jit=False)
+    # (IDAS at reltol 1e-6: the vehicle's 3e-6 is the Rosenbrock method's choice)
+    idas = dataclasses.replace(VEHICLE_OPTIONS, method="idas", jit=False, reltol=1e-6)
     vm = dataclasses.replace(VEHICLE_OPTIONS, jit=False)  # as on a machine without a compiler
     for name in ("NEDC", "UDDS"):
         c = fd.cycles.get(name)

@@ -40,13 +40,17 @@ from .vehicles import resolve_path
 #: Event times to 1 us (the HCU's signals change on a 0.1-1 s scale; 1e-9 s costs
 #: ~12 % more run time for H2 equal to 1e-6 g on NEDC).
 #: A call from a drive cycle's table kink starts with a 3 ms step (on a 1-s segment;
-#: choice, measured): the driver's feed-forward jump there excites the tyre slip mode
-#: (-1000 1/s, a 1 ms time constant), and the Rosenbrock method's own estimate of the
-#: first step was too long, rejected 4.3 times per call (UDDS's first 400 kink calls:
-#: 4,432 steps + 1,730 rejected; with 3 ms 5,095 + 253). Runs (medians of 7,
-#: alternating): UDDS -13 %, HWFET -11 %, WLTC 3b -15 %, hydrogen within 2e-9; 2-4.5 ms
-#: all alike, 1 ms and 10 ms 5-8 % slower than 3 ms; NEDC's kinks start grid calls
-#: (unchanged: the same first step there was 3.5 % slower).
+#: choice, measured at reltol 1e-6): the driver's feed-forward jump there excites the
+#: tyre slip mode (-1000 1/s, a 1 ms time constant), and the Rosenbrock method's own
+#: estimate of the first step was too long (UDDS's 851 calls from a kink: 11,635 steps
+#: + 6,412 rejected, 7.5 rejections a call; with 3 ms 12,192 + 1,002). The runs of kink
+#: segments alone with it (one process, medians of 7): UDDS -13 %, HWFET -11 %, WLTC 3b
+#: -15 %; 2-4.5 ms alike, 1 ms and 10 ms 5-8 % slower (again at 3e-6: 1.5 ms 2-5 %
+#: slower, 5 ms alike); the change, two trees alternating (medians of 11): UDDS -11 %,
+#: HWFET -6 %, WLTC 3b -13 %, NEDC unchanged, hydrogen within 2e-9. NEDC's kinks start
+#: grid calls, which keep the estimate: the same first step for every grid call was
+#: 3.5 % slower there, for the grid calls from a kink only 1-2.7 % faster (four more
+#: integrators to compile: not done).
 VEHICLE_OPTIONS = SolverOptions(reltol=3e-6, abstol=1e-8, event_tol=1e-6, jit=True,
                                 kink_step0=3e-3)
 

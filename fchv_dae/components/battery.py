@@ -92,13 +92,15 @@ class Battery(Component):
                           bounds=(1e-3, 0.5))
     s_per_h = Constant(3600.0, "s/h", "seconds per hour")
 
-    # nominal: choice, 1 A h (15 % of the paper's 6.5 A h: SOC to 1.5e-7 per step)
+    # nominal: choice, 1 A h (15 % of the paper's 6.5 A h: SOC to 4.5e-7 per step at
+    # the vehicle's reltol 3e-6)
     it = Variable(lambda c: (1 - c.soc0) * c.q_factor * c.Q_rated, "A*h",
                   "extracted charge", nominal=1.0)
     # nominals of i and v: choice, their order on the packaged cycles (|i| RMS 8-32 A,
-    # v ~210 V): the Rosenbrock method holds the current to reltol * 20 A = 2e-5 A
-    # instead of abstol 1e-8 A where it crosses zero (7-8 % fewer step attempts per
-    # cycle with the other electrical nominals, H2 within 2e-8)
+    # v ~210 V): the Rosenbrock method holds the current to reltol * 20 A (6e-5 A at
+    # the vehicle's 3e-6) instead of abstol 1e-8 A where it crosses zero (7-8 % fewer
+    # step attempts per cycle with the other electrical nominals, H2 within 2e-8,
+    # measured at reltol 1e-6)
     i = Variable(0.0, "A", "battery current (> 0 discharging)", nominal=20.0)
     v = Variable(210.0, "V", "terminal voltage V_batt", role="v_batt", nominal=200.0)
     e = Variable(210.0, "V", "no-load voltage E")

@@ -49,6 +49,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import numbers
 import pickle
 import threading
 from dataclasses import asdict, dataclass
@@ -78,7 +79,8 @@ class SolverOptions:
         event. On the paper vehicle at reltol 1e-6 the Rosenbrock method
         took 3x fewer steps (NEDC 8,200 against ~27,000, both before the vehicle's
         states declared nominal values; 4,400 now) and is 8-20x more accurate per
-        segment: it closes the energy balance to 8e-10 (NEDC) and 2e-9 (UDDS), IDAS
+        segment: it closed the energy balance to 8e-10 (NEDC) and 2e-9 (UDDS) then
+        (2.4e-9 and 2.2e-8 with today's vehicle), IDAS
         to 2.4e-6 and 7e-5 (5e-7 and 1e-6 when every state had the absolute
         tolerance 1e-8: the driver's integral state, in N, then held IDAS's steps
         small) (``benchmarks/bench_simulation.py``).
@@ -114,12 +116,16 @@ class SolverOptions:
         index reduction turns singular took 18 s to report it, at 2,000 1.8 s.
     max_event_iterations : limit of cascaded events at one time instant.
     max_events : limit of events over a run (protects against chattering).
-    kink_step0 : first step of an integration that starts at an input table's kink
-        (an input's slope jumps there), as a fraction of the call's interval (the
-        Rosenbrock method's ``step0``; the segments of a 1 Hz table are 1 s long);
-        None: the integrator's own estimate, as for every other call. A fast mode
-        the jump excites decides the best value, so the model's user sets it (the
-        vehicle: :data:`fchv_dae.simulation.VEHICLE_OPTIONS`). Ignored by IDAS.
+    kink_step0 : first step of a one-point integrator call that starts at an input
+        table's kink (an input's slope jumps there: the runs of kink segments and the
+        event loop's single calls from a kink; grid calls from a kink keep the
+        estimate), as a fraction of the call's interval (the Rosenbrock method's
+        ``step0``; the segments of a 1 Hz table are 1 s long), in [1e-12, 1) (the
+        method's smallest step is 1e-14 of a call); None: the integrator's own
+        estimate, as for every other call. A fast mode the jump excites decides the
+        best value, so the model's user sets it (the vehicle:
+        :data:`fchv_dae.simulation.VEHICLE_OPTIONS`). Ignored by IDAS and by models
+        without inputs.
     """
 
     method: str = "rosenbrock"
@@ -139,10 +145,13 @@ class SolverOptions:
             raise ParameterError(f"SolverOptions.method = {self.method!r} is not an integrator "
                                  f"here; use one of {', '.join(METHODS)}")
         k = self.kink_step0
-        if k is not None and not (isinstance(k, (int, float)) and 0 < k < 1):
-            raise ParameterError(f"SolverOptions.kink_step0 = {k!r} is not a fraction of an "
-                                 "interval; give a number in (0, 1), or None for the "
-                                 "integrator's own estimate")
+        if k is not None:
+            if not (isinstance(k, numbers.Real) and not isinstance(k, bool)
+                    and 1e-12 <= k < 1):
+                raise ParameterError(f"SolverOptions.kink_step0 = {k!r} is not a fraction "
+                                     "of an interval; give a number in [1e-12, 1), or None "
+                                     "for the integrator's own estimate")
+            object.__setattr__(self, "kink_step0", float(k))  # (numpy floats: JSON)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -802,7 +811,8 @@ class CompiledModel:
         """The integrator of a call from a table kink: its own (:data:`KINK`) where
         ``options.kink_step0`` gives its first step, else the one-point integrator."""
         o = self.options
-        return KINK if o.kink_step0 is not None and o.method == "rosenbrock" else 1
+        return (KINK if o.kink_step0 is not None and o.method == "rosenbrock"
+                and self.u_names else 1)
 
     def _build_integrator(self, k: int | str, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"

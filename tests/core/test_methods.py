@@ -51,8 +51,8 @@ def test_unknown_method_is_a_typed_error():
 
 
 def test_paper_vehicle_same_answer_under_both_methods():
-    # issue #13's "same answers": hydrogen within 1e-4 relative of the IDAS answer at
-    # the vehicle tolerances, the default method's energy balance closed below 1e-6.
+    # issue #13's "same answers": hydrogen within 1e-4 relative of the IDAS answer (at
+    # reltol 1e-6), the default method's energy balance closed below 1e-6.
     # IDAS's closes to 3.4e-6 here (UDDS 7e-5) since the vehicle's states declare
     # nominal values: its BDF steps grow where the driver's integral state had an
     # absolute tolerance of 1e-8 N (before: 2.2e-7 here, 1.0e-6 on UDDS)

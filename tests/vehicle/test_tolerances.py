@@ -23,7 +23,8 @@ def test_the_vehicle_tolerances_give_the_tight_answers_on_udds():
         ds = fd.simulate(veh, "UDDS")
         ref = fd.simulate(veh, "UDDS", options=tight)
     # issue #13's bars are 1e-4 on hydrogen and 1e-6 on the balance; these are 100x
-    # and 8x the measured errors, so a tolerance some 10x looser fails them
+    # and 8x the measured errors: at reltol 3e-5 an event time is 2e-4 s off and the
+    # balance 1.06e-6, at 1e-4 the hydrogen 1.2e-6 too (measured)
     assert ds.attrs["h2_consumed_g"] == pytest.approx(ref.attrs["h2_consumed_g"], rel=1e-7)
     np.testing.assert_allclose(ds["battery.soc"].values, ref["battery.soc"].values,
                                rtol=0, atol=1e-6)
