@@ -496,14 +496,21 @@ class CompiledModel:
         column). Per NEDC run 6 ms, where building the map in every run and turning its
         CasADi matrices into numpy arrays took 30 ms (same numbers, to the bit)."""
         F = self._out_maps.get(n)
-        if F is None:  # the parameters (input 2) are the same at every time: not repeated
-            F = self._out_maps[n] = _Buffered(self.out_fun.map("outputs_map", "serial", n,
-                                                               [2], []))
+        if F is None:  # (compiled with the integrators for OUTPUT_CHUNK points)
+            F = self._out_maps[n] = _Buffered(self._outputs_map(n))
         k = X.shape[1]
         cols = np.minimum(np.arange(n), k - 1)  # padding: the last column again
         args = [A[:, cols].ravel(order="F") for A in (X, ZZ)] + [p] + [
             A[:, cols].ravel(order="F") for A in (D, U, DU, T)]
         return F(*args)[0].reshape(n, -1).T[:, :k]
+
+    def _outputs_map(self, n: int) -> ca.Function:
+        """:attr:`out_fun` at ``n`` points (the parameters, input 2, are the same at
+        every time: not repeated). In the C library for
+        :data:`fchv_dae.core.results.OUTPUT_CHUNK` points: 1.85 -> 0.64 ms a call, NEDC
+        -3.3 %, UDDS -1.4 %, HWFET -1.6 % a run (alternating, medians of 11), for
+        ~0.3 s more of the first build's compile."""
+        return self.out_fun.map("outputs_map", "serial", n, [2], [])
 
     def _integrator(self, k: int | str) -> _Buffered:
         """The integrator over scaled time [0, 1] returning ``k`` equally spaced points,
@@ -523,8 +530,8 @@ class CompiledModel:
         every integrator size a run uses (1 output point, and the :data:`GRID_SIZES` up
         to ``options.chunk``: a vehicle run uses them all; with ``options.kink_step0``
         the one-point integrator of calls from a table kink, :data:`KINK`, too) with its
-        stepper, the
-        re-initialisation and the guards, in one library kept beside the cache entry
+        stepper, the re-initialisation, the guards and the outputs
+        (:meth:`_outputs_map`), in one library kept beside the cache entry
         (:func:`fchv_dae.core.codegen.compiled_library`); what does not compile stays on
         the virtual machine, where the runs of kink segments (:meth:`_build_kinks`) are
         built too (UDDS without a compiler: 2.34 -> 2.12 s, the same Dataset)."""
@@ -566,6 +573,10 @@ class CompiledModel:
         funcs = [(f"dae{n}", lambda n=n: integ(n)) for n in sizes] + [
             (f"step{n}", lambda n=n: self._build_stepper(integ(n), n)) for n in sizes]
         funcs.append(("guards_conds", lambda: self._gc_fun))
+        from .results import OUTPUT_CHUNK  # (the Dataset's blocks of output times)
+
+        funcs.append(("outputs_map", lambda: self._outputs_map(OUTPUT_CHUNK)))
+        tag += f"-o{OUTPUT_CHUNK}"
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
             if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
@@ -588,6 +599,8 @@ class CompiledModel:
                            ("kinks", "_kinks"), ("kink", "_kink")):
             if rest.get(name) is not None:
                 setattr(self, attr, _Buffered(rest[name]))
+        if rest.get("outputs_map") is not None:
+            self._out_maps[OUTPUT_CHUNK] = _Buffered(rest["outputs_map"])
 
     @staticmethod
     def _nominal(fs: FlatSystem, name: str) -> float | None:

@@ -105,9 +105,15 @@ def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkey
     # call); on the virtual machine the integrator and the guards one after the other
     assert {F.f.class_name() for F in cc._steppers.values()} == {"External"}
     assert vm._integrator(1).f.class_name() == "Rosenbrock" and not vm._steppers
-    # the same arithmetic: the same numbers to the last bit
-    np.testing.assert_array_equal(a["c.v"].values, b["c.v"].values)
-    np.testing.assert_array_equal(a["event_time"].values, b["event_time"].values)
+    # the same arithmetic: the same numbers to the last bit, the outputs (algebraic
+    # variables, aliases) too, which the library computes as well
+    from fchv_dae.core.results import OUTPUT_CHUNK
+
+    assert cc._out_maps[OUTPUT_CHUNK].f.class_name() == "External"
+    assert vm._out_maps[OUTPUT_CHUNK].f.class_name() != "External"
+    assert len(a.data_vars) > 10
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     # one library beside the cache entry, under its key, holds every size of the run
     (entry,) = [f for f in tmp_path.glob("*.pkl") if f.stem == cc._cache_key]
     (lib,) = tmp_path.glob(f"{entry.stem}-dae*.so")
