@@ -181,6 +181,11 @@ KINK_RUN = 16
 KINK = "kink"
 
 
+def _points(key: int | str) -> int:
+    """The output points of the integrator ``key`` (:data:`KINK`: one)."""
+    return 1 if key == KINK else key
+
+
 def _select(c, a, b):
     """``a`` where ``c`` else ``b``, exactly: a Switch between the two values, given as
     its inputs (CasADi's arithmetic ``if_else`` turns -0.0 into 0.0, and its
@@ -639,7 +644,7 @@ class CompiledModel:
         197 us per UDDS call)."""
         nx, nz, nu = len(self.x_names), len(self.z_names), len(self.u_names)
         npar, nd = len(self.p_names), len(self.d_names)
-        k = 1 if key == KINK else key
+        k = _points(key)
         x0, z0 = ca.MX.sym("x0", nx), ca.MX.sym("z0", nz)
         P = ca.MX.sym("P", npar + nd + 2 * nu + 2)
         U, T = ca.MX.sym("U", nu, k), ca.MX.sym("T", 1, k)
@@ -829,7 +834,8 @@ class CompiledModel:
 
     def _build_integrator(self, k: int | str, calc_ic: bool = True) -> ca.Function:
         name = f"dae{k}" if calc_ic else f"dae{k}_noic"
-        grid = [i / k for i in range(1, k + 1)] if isinstance(k, int) and k > 1 else 1.0
+        n = _points(k)
+        grid = 1.0 if n == 1 else [i / n for i in range(1, n + 1)]
         if self.options.method == "idas":
             return ca.integrator(name, "idas", self._dae, 0.0, grid,
                                  dict(self._iopts, calc_ic=calc_ic))
@@ -1098,7 +1104,7 @@ class CompiledModel:
             else:
                 (xf, zf), g = integ(xs, zs, P)[:2], None
         interrupts.check()
-        k = 1 if k == KINK else k
+        k = _points(k)
         X = xf.reshape(k, len(x)).T * sc
         Z = (zf.reshape(k, len(zz)).T * self._z_scale[:, None] if self.z_names
              else np.zeros((0, k)))
@@ -1363,7 +1369,7 @@ class CompiledModel:
                         a, b = edges[si], edges[si + 1]
                         u_a, du = UA[si], DU[si]
                 g_known = g_end  # guards at the current point, when already evaluated
-                from_kink = False  # (does the next call start at this segment's table kink?)
+                kinked = False  # (a time event at a: a single call from a is a kink's)
                 if crossed:  # the run took the kink at a (and its events)
                     col = R[:, n]
                     x, zz, d = col[kr[3]:kr[4]], col[kr[4]:kr[5]], col[kr[5]:kr[6]]
@@ -1375,7 +1381,7 @@ class CompiledModel:
                     x, zz, d, g_known = self._time_event(
                         a, x, zz, p, d, u_a, du_prev, du, log,
                         g_old=g_end[0] if g_end is not None else None)
-                    from_kink = True
+                    kinked = True
                 du_prev = du
                 tc = a
 
@@ -1411,7 +1417,6 @@ class CompiledModel:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
                             k = 0  # retry this stretch one output step at a time
                     if k >= 2:
-                        from_kink = False
                         i = self._first_crossing(g0, G, en)  # (k: no guard crossed)
                         if i:  # the points before the first crossing are kept
                             record_block(ts[:i], X[:, :i], Z[:, :i], d, U[:, :i], du)
@@ -1430,7 +1435,8 @@ class CompiledModel:
                         t1 = target if h == target - tc else tc + h
                         try:
                             x1, zz1, g1 = self._integrate(x, zz, p, d, uc, du, tc, h,
-                                                          u_at(t1), t1, kink=from_kink)
+                                                          u_at(t1), t1,
+                                                          kink=kinked and tc == a)
                             break
                         except RuntimeError as exc:
                             interrupts.check_failure(exc)  # an interrupt is no failed step
@@ -1442,7 +1448,6 @@ class CompiledModel:
                                 continue
                             self._raise(f"{self._failed(exc)} on [{tc:.6g}, {tc + h:.6g}] s",
                                         tc, d, x, zz, p, uc, du)
-                    from_kink = False
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
                         tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)
