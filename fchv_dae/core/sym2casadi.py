@@ -65,8 +65,11 @@ class SympyToCasadi:
         if isinstance(e, sp.Pow):
             b, x = e.args
             cb = self(b)
-            if x == sp.Rational(1, 2):
-                return ca.sqrt(cb)
+            if x.is_Rational and x.q == 2:
+                # half-integer powers (sympy writes 1/sqrt(a) as a**(-1/2)) through
+                # sqrt and products: C's pow() was 2.6 % of a UDDS run (the tyre slip's
+                # (v^2 + v_eps^2)**(-1/2) and its Jacobian's **(-3/2))
+                return ca.sqrt(cb) ** int(x.p)
             if x == -1:
                 return 1.0 / cb
             if x.is_Integer:
