@@ -475,6 +475,8 @@ class CompiledModel:
         self._kinks: _Buffered | None = None
         # a kink the loop takes itself, in one call (:meth:`_time_event`)
         self._kink: _Buffered | None = None
+        # a located event's round of events, in one call (:meth:`_fire_round`)
+        self._events: _Buffered | None = None
         self._library_tried = False  # (the C library: :meth:`_compile_library`)
         self._library_lock = threading.Lock()
         self._actions = [_Buffered(f) for f in self.action_funs]
@@ -492,7 +494,8 @@ class CompiledModel:
 
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
-                "_kinks", "_kink", "_kink_fun", "_library_tried", "_library_lock")
+                "_kinks", "_kink", "_kink_fun", "_events", "_events_fun", "_library_tried",
+                "_library_lock")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -555,6 +558,8 @@ class CompiledModel:
                         self._build_integrator(self._kink_key), kink))
                     if self._n_guards:
                         self._kink = _Buffered(kink)
+                if self._events is None and self._settle is not None and self._n_guards:
+                    self._events = _Buffered(self._events_function())
                 self._library_tried = True
 
     def _load_library(self) -> None:
@@ -584,6 +589,9 @@ class CompiledModel:
         tag += f"-o{OUTPUT_CHUNK}"
         if self._settle is not None:
             funcs.append(("settle", lambda: self._settle_fun))
+            if self._n_guards:
+                funcs.append(("events", self._events_function))
+                tag += "-e"
             if self.u_names:  # (runs of kink segments: tables, and the one-call solve)
                 funcs.append(("kinks", lambda: self._build_kinks(integ(self._kink_key),
                                                                  self._kink_function())))
@@ -601,7 +609,7 @@ class CompiledModel:
         # guards and re-initialisation, no runs of kinks)
         rest = dict(zip([n for n, _ in funcs[2 * n_s:]], built[2 * n_s:], strict=True))
         for name, attr in (("guards_conds", "_gc"), ("settle", "_settle"),
-                           ("kinks", "_kinks"), ("kink", "_kink")):
+                           ("kinks", "_kinks"), ("kink", "_kink"), ("events", "_events")):
             if rest.get(name) is not None:
                 setattr(self, attr, _Buffered(rest[name]))
         if rest.get("outputs_map") is not None:
@@ -694,6 +702,57 @@ class CompiledModel:
             f = self._kink_fun = self._build_kink()
         return f
 
+    def _consistent(self, res, zz):
+        """The loop's test of a solve, as an expression: every residual within
+        :data:`NEWTON_ABSTOL` and every unknown finite (NaN compares false)."""
+        nz = len(self.z_names)
+        return (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
+            ca.sum1(ca.fabs(zz) <= np.finfo(float).max) == nz)
+
+    def _events_function(self) -> ca.Function:
+        """:meth:`_build_events`, built once per model (the kink's Function, its runs and
+        the C library share it)."""
+        f = self.__dict__.get("_events_fun")
+        if f is None:
+            f = self._events_fun = self._build_events()
+        return f
+
+    def _build_events(self) -> ca.Function:
+        """One round of events as :meth:`_fire` and :meth:`_cascade` take it, in one
+        call: the actions of the events in ``mask`` and the assignments
+        (:meth:`_build_fire`), the implicit unknowns solved again when they changed
+        anything (the one-call solve, :meth:`_build_settle`), and the guards and
+        conditions at the result.
+        ``(mask, x, zz, gc, p, d, ua, uc, du, t) -> (x, zz, d, ok, gc_start)``: ``gc`` the
+        guards and conditions before the events (they decide the next round when the
+        events changed nothing), ``ua`` the inputs of the solve, ``uc`` those of the
+        guards at the result (the loop's ``u_at(t)``); ``ok`` 0 where the loop must take
+        the events itself: a solve that misses the tolerance, a terminal event, or a
+        second round (an enabled, condition-guarded event on its firing side after)."""
+        nx, nz, nu, ng = len(self.x_names), len(self.z_names), len(self.u_names), self._n_guards
+        npar, nd = len(self.p_names), len(self.d_names)
+        sdir = ca.DM(self.event_dir.reshape(-1, 1))
+        cond = ca.DM(self.event_has_cond.astype(float).reshape(-1, 1))
+        term = ca.DM(np.array([bool(t) for t in self.terminal], dtype=float).reshape(-1, 1))
+        S = ca.MX.sym
+        x, z, gc_in, mask = S("x", nx), S("z", nz), S("gc", 2 * ng), S("mask", ng)
+        p, d = S("p", npar), S("d", nd)
+        ua, uc, du, a = S("ua", nu), S("uc", nu), S("du", nu), S("a")
+        dn, xn = self._build_fire()(mask, x, z, p, d, ua, du, a)
+        changed = (_count(dn != d) + _count(xn != x)) > 0
+        par_s = S("par", nx + npar + nd + 2 * nu + 1)
+        solve = ca.Function("events_solve", [z, par_s, gc_in], list(self._settle_fun(z, par_s)))
+        keep = ca.Function("events_keep", [z, par_s, gc_in], [z, ca.MX.zeros(nz), gc_in])
+        zn, res_n, gc_n = ca.Function.if_else("events_resolve", solve, keep)(
+            changed, z, ca.vertcat(xn, p, dn, ua, du, a), gc_in)
+        ok = ca.if_else(changed, self._consistent(res_n, zn), 1)
+        again = _count((gc_n[ng:] > 0.5) * cond * (sdir * gc_n[:ng] > 0)) > 0
+        ok = ok * (1 - again) * (1 - (_count(mask * term) > 0))
+        # the guards where the integration goes on (the loop evaluates them at u_at(t))
+        g_start = self._gc_fun(ca.vertcat(xn, zn, p, dn, uc, du, a))
+        return ca.Function("events", [mask, x, z, gc_in, p, d, ua, uc, du, a],
+                           [xn, zn, dn, ok, g_start])
+
     def _build_kink(self) -> ca.Function:
         """A table kink as the loop's :meth:`_time_event` takes it, in one call: the
         one-call re-initialisation (:meth:`_build_settle`), then the events it fires (one
@@ -708,32 +767,14 @@ class CompiledModel:
         npar, nd = len(self.p_names), len(self.d_names)
         sdir = ca.DM(self.event_dir.reshape(-1, 1))
         cond = ca.DM(self.event_has_cond.astype(float).reshape(-1, 1))
-        term = ca.DM(np.array([bool(t) for t in self.terminal], dtype=float).reshape(-1, 1))
         S = ca.MX.sym
         x, z, gp = S("x", nx), S("z", nz), S("gp", ng)
         p, d = S("p", npar), S("d", nd)
         ua, uc, du, a = S("ua", nu), S("uc", nu), S("du", nu), S("a")
-
-        def consistent(res, zz):  # the loop's test of a solve (NaN compares false)
-            return (ca.sum1(ca.fabs(res) <= NEWTON_ABSTOL) == nz) * (
-                ca.sum1(ca.fabs(zz) <= np.finfo(float).max) == nz)
-
         # the events of a kink: one round of _fire, with the loop's re-solve
         gc_in, mask = S("gc", 2 * ng), S("mask", ng)
         ev_in = [mask, x, z, gc_in, p, d, ua, uc, du, a]
-        dn, xn = self._build_fire()(mask, x, z, p, d, ua, du, a)
-        changed = (_count(dn != d) + _count(xn != x)) > 0
-        par_s = S("par", nx + npar + nd + 2 * nu + 1)
-        solve = ca.Function("kink_solve", [z, par_s, gc_in], list(self._settle_fun(z, par_s)))
-        keep = ca.Function("kink_keep", [z, par_s, gc_in], [z, ca.MX.zeros(nz), gc_in])
-        zn, res_n, gc_n = ca.Function.if_else("kink_resolve", solve, keep)(
-            changed, z, ca.vertcat(xn, p, dn, ua, du, a), gc_in)
-        ok_n = ca.if_else(changed, consistent(res_n, zn), 1)
-        again = _count((gc_n[ng:] > 0.5) * cond * (sdir * gc_n[:ng] > 0)) > 0
-        ok_n = ok_n * (1 - again) * (1 - (_count(mask * term) > 0))
-        # the guards where the integration starts (the loop evaluates them at u_at(a))
-        g_start = self._gc_fun(ca.vertcat(xn, zn, p, dn, uc, du, a))
-        events = ca.Function("kink_events", ev_in, [xn, zn, dn, ok_n, g_start])
+        events = self._events_function()
         quiet = ca.Function("kink_quiet", ev_in, [x, z, d, ca.MX(1), gc_in])
         fire = ca.Function.if_else("kink_fire", events, quiet)
 
@@ -744,7 +785,7 @@ class CompiledModel:
         mask_k = ca.if_else(_count(crossed_k) > 0, crossed_k, en * cond * (sdir * gn > 0))
         has_ev = _count(mask_k) > 0
         xs_, zs_, ds_, ok_ev, gs = fire(has_ev, mask_k, x, zs, gc, p, d, ua, uc, du, a)
-        adv = consistent(res, zs) * ok_ev
+        adv = self._consistent(res, zs) * ok_ev
         return ca.Function("kink", [x, z, gp, p, d, ua, uc, du, a],
                            [xs_, zs_, ds_, gs, mask_k, adv])
 
@@ -1311,16 +1352,23 @@ class CompiledModel:
 
         def handle(cand, g0, xa, zza, x1, zz1, d, u_at, du, ta, h, en):
             nonlocal n_events
-            te, x, zz, fired = self._locate(cand, g0, xa, zza, x1, zz1, p, d, u_at, du, ta, h,
-                                            en)
+            te, x, zz, fired, g = self._locate(cand, g0, xa, zza, x1, zz1, p, d, u_at, du, ta,
+                                               h, en)
             u_e = u_at(te)
             n_events += len(fired)
-            x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
-            x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
+            r = self._fire_round(fired, te, x, zz, g, en, p, d, u_e, du, log)
+            if r is None:  # (the loop's own rounds: see _fire_round)
+                x, zz, d = self._fire(fired, te, x, zz, p, d, u_e, du, log)
+                x, zz, d = self._cascade(te, x, zz, p, d, u_e, du, log)
+                known = None
+            else:
+                x, zz, d, known = r
             if n_events > o.max_events:
                 self._raise(f"more than {o.max_events} events: chattering",
                             te, d, x, zz, p, u_e, du)
-            return te, x, zz, d
+            # the guards where the loop goes on; at the segment's end (te within rounding
+            # of b) none: the next segment evaluates its own at its start
+            return te, x, zz, d, (known if te < b - 1e-14 * max(1.0, abs(b)) else None)
 
         record(t0, x, zz, d, u, du)
         runs = self._uniform_runs(tout)
@@ -1392,10 +1440,9 @@ class CompiledModel:
 
                 if crossed:  # the run's call of this segment crossed a guard
                     g0, en = g_known
-                    tc, x, zz, d = handle(self._crossed(g0, col[kr[2]:kr[3]], en), g0, x, zz,
-                                          col[kr[0]:kr[1]], col[kr[1]:kr[2]], d, u_at, du, a,
-                                          b - a, en)
-                    g_known = None
+                    tc, x, zz, d, g_known = handle(self._crossed(g0, col[kr[2]:kr[3]], en), g0,
+                                                   x, zz, col[kr[0]:kr[1]], col[kr[1]:kr[2]], d,
+                                                   u_at, du, a, b - a, en)
 
                 while tc < b - 1e-14 * max(1.0, abs(b)):
                     uc = u_at(tc)
@@ -1426,8 +1473,9 @@ class CompiledModel:
                             continue
                         ta, xa, zza, ga = ((tc, x, zz, g0) if i == 0 else
                                            (ts[i - 1], X[:, i - 1], Z[:, i - 1], G[:, i - 1]))
-                        tc, x, zz, d = handle(self._crossed(ga, G[:, i], en), ga, xa, zza,
-                                              X[:, i], Z[:, i], d, u_at, du, ta, ts[i] - ta, en)
+                        tc, x, zz, d, g_known = handle(self._crossed(ga, G[:, i], en), ga, xa,
+                                                       zza, X[:, i], Z[:, i], d, u_at, du, ta,
+                                                       ts[i] - ta, en)
                         continue
                     target = min(tout[j], b) if j < n_out else b
                     h = min(target - tc, o.max_segment)
@@ -1450,7 +1498,8 @@ class CompiledModel:
                                         tc, d, x, zz, p, uc, du)
                     cand = self._crossed(g0, g1, en)
                     if cand.size:
-                        tc, x, zz, d = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc, h, en)
+                        tc, x, zz, d, g_known = handle(cand, g0, x, zz, x1, zz1, d, u_at, du, tc,
+                                                       h, en)
                         continue
                     x, zz, tc, g_known = x1, zz1, t1, (g1, en)
                     if j < n_out and tc == tout[j]:
@@ -1596,7 +1645,33 @@ class CompiledModel:
                             t0 + a, d, xa, zza, p, u_at(t0 + a), du)
             hi, xhi, zzhi, ghi = b, xb, zzb, gb_all
         fired = list(self._crossed(g0, ghi, en))
-        return t0 + hi, xhi, zzhi, fired
+        return t0 + hi, xhi, zzhi, fired, ghi
+
+    def _fire_round(self, fired, te, x, zz, g, en, p, d, u, du, log):
+        """The located events ``fired`` at ``te`` and the cascade after them in one call
+        (:meth:`_build_events`; ``g``, ``en``: the guards and enabled flags at the
+        located point, before the events), where one round is all there is. Returns
+        ``(x, zz, d, known)`` (``known``: the guards and enabled flags after it), or None
+        where :meth:`_fire` and :meth:`_cascade` must take the events (a terminal event,
+        a second round, a solve that misses the tolerance, no compiled round). The same
+        numbers as theirs, to the bit; per event it saves their 4-6 calls (the actions,
+        assignments, re-initialisation, the cascade's guards and the loop's)."""
+        if self._events is None:
+            return None
+        mask = np.zeros(self._n_guards)
+        mask[fired] = 1.0
+        try:
+            x1, z1, d1, ok, gc = self._events(mask, x, zz, np.concatenate([g, en]), p, d, u,
+                                              u, du, [te])
+        except RuntimeError as exc:
+            interrupts.check_failure(exc)
+            return None
+        interrupts.check()
+        if not ok[0]:
+            return None
+        self._log_fired(log, te, mask, d, d1)
+        k = self._n_guards
+        return x1, z1, d1, (gc[:k], gc[k:] > 0.5)
 
     def _fire(self, fired, te, x, zz, p, d, u, du, log):
         d_new, x_new = d.copy(), x.copy()
