@@ -356,8 +356,14 @@ def causalize(flat, structure: Structure | None = None) -> list[tuple]:
     ``("implicit", [names], [equation indices])`` and is solved by IDAS.
     """
     st = structure or flat.structure
+    # strictly positive: parameters whose lower bound is, and physical constants (which
+    # cannot be set) whose value is; ``3600 der(it) = i`` is then der(it) = i/3600,
+    # not a one-unknown implicit block (the paper vehicle's battery: its seven
+    # implicit unknowns became six, and the Rosenbrock method's error test and matrix
+    # one smaller)
     positive = {sp.Symbol(n) for n, v in flat.info.items()
-                if v.kind == "parameter" and v.bounds[0] is not None and v.bounds[0] > 0}
+                if v.kind == "parameter" and ((v.bounds[0] is not None and v.bounds[0] > 0)
+                                              or (v.constant and flat.parameters[n] > 0))}
     steps = []
     for block in st.blocks:
         if len(block) == 1:

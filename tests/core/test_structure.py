@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, Resistor
-from fchv_dae.core import System, compile_model, flatten
+from fchv_dae.components.electrical import Capacitor, ConstantVoltage, Ground, OnePort, Resistor
+from fchv_dae.core import Constant, Parameter, System, Variable, compile_model, der, flatten
 from fchv_dae.errors import (
     ConnectorError,
     HigherIndexError,
@@ -145,3 +145,64 @@ def test_sympy_and_casadi_residuals_agree(hyst):
         ref = np.array(res_sym(*x, *zz, *p, *d), dtype=float)
         got = np.array(m.res_fun(x, zz, p, d, [], [], 0.0)).ravel()
         np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
+
+class _Counter(OnePort):
+    """A 2-ohm resistor that counts its charge: ``k der(q) = i``, ``k`` a Constant
+    (seconds per hour), ``der(q)`` the unknown of a one-equation block."""
+
+    R = Parameter(2.0, "ohm", "resistance", bounds=(1e-6, None))
+    k = Constant(3600.0, "s/h", "seconds per hour")
+    q = Variable(0.0, "A*h", "charge passed")
+
+    def coefficient(self):
+        return self.k
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.v, self.R * self.i),
+                                      sp.Eq(self.coefficient() * der(self.q), self.i)]
+
+
+class _FreeCounter(_Counter):
+    """The same with a parameter (no bounds: it may be set to zero) as the coefficient."""
+
+    kp = Parameter(3600.0, "s/h", "seconds per hour, a free parameter")
+
+    def coefficient(self):
+        return self.kp
+
+
+def _counter(cls, value):
+    c = cls(kp=value) if cls is _FreeCounter else cls()
+    s = System("s", src=ConstantVoltage(V=4.0), r=Resistor(R=2.0), c=c, gnd=Ground())
+    s.connect(s.src.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.c.n, s.src.n, s.gnd.p)
+    return s
+
+
+class _NegativeCounter(_Counter):
+    """A constant of negative value as the coefficient (the charge counted backwards)."""
+
+    kn = Constant(-3600.0, "s/h", "minus seconds per hour")
+
+    def coefficient(self):
+        return self.kn
+
+
+@pytest.mark.parametrize("cls, value, explicit", [
+    (_Counter, 3600.0, True),             # a positive constant: der(q) = i / k
+    (_NegativeCounter, -3600.0, False),   # a constant, not positive: left to the solver
+    (_FreeCounter, 3600.0, False),        # a parameter that may be set to 0: the same
+])
+def test_a_positive_constant_coefficient_is_solved_explicitly(cls, value, explicit):
+    from fchv_dae.core.structure import causalize
+
+    flat = flatten(_counter(cls, value))
+    implicit = [n for st in causalize(flat) if st[0] == "implicit" for n in st[1]]
+    assert ("der(c.q)" not in implicit) is explicit, implicit
+    # either way the same answer: 4 V over 2 + 2 ohm is 1 A, q = t / k
+    ds = compile_model(_counter(cls, value)).simulate(np.linspace(0.0, 36.0, 5))
+    np.testing.assert_allclose(ds["c.q"].values, np.linspace(0.0, 36.0, 5) / value,
+                               rtol=1e-9, atol=1e-15)
