@@ -330,6 +330,19 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
         + (f"\n{hint}" if hint else ""), over_txt, under_names))
 
 
+def _provably_positive(a: sp.Basic, positive: set[sp.Symbol]) -> bool:
+    """True when ``a`` is a positive number times powers of symbols in ``positive``."""
+    sign = 1
+    for f in sp.Mul.make_args(a):
+        if f.is_Number:
+            sign *= 1 if f > 0 else -1 if f < 0 else 0
+            continue
+        base = f.base if isinstance(f, sp.Pow) and f.exp.is_Number else f
+        if base not in positive:
+            return False
+    return sign > 0
+
+
 def _positive_coefficient(a: sp.Basic, positive: set[sp.Symbol]) -> bool:
     """True when ``a`` is provably non-zero: a non-zero number, or a product of
     powers of parameters that are declared strictly positive (lower bound > 0)."""
@@ -376,6 +389,11 @@ def causalize(flat, structure: Structure | None = None) -> list[tuple]:
                 if not a.has(v) and _positive_coefficient(sp.factor_terms(a), positive):
                     b = r.xreplace({v: sp.Integer(0)})
                     steps.append(("explicit", name, -b / a))
+                    # an unknown set to a positive expression is positive where it is a
+                    # coefficient later (a bus voltage held at a positively bounded
+                    # parameter: the currents from powers P = v i then explicit too)
+                    if _provably_positive(sp.factor_terms(-b / a), positive):
+                        positive.add(v)
                     continue
         steps.append(("implicit", [st.unknowns[st.matching[i]] for i in block], list(block)))
     return steps

@@ -206,3 +206,46 @@ def test_a_positive_constant_coefficient_is_solved_explicitly(cls, value, explic
     ds = compile_model(_counter(cls, value)).simulate(np.linspace(0.0, 36.0, 5))
     np.testing.assert_allclose(ds["c.q"].values, np.linspace(0.0, 36.0, 5) / value,
                                rtol=1e-9, atol=1e-15)
+
+
+class _Bus(OnePort):
+    """A bus held at a positively bounded voltage: ``v = V``."""
+
+    V = Parameter(500.0, "V", "bus voltage", bounds=(10.0, 2000.0))
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.v, self.V)]
+
+
+class _PowerLoad(OnePort):
+    """A constant-power load ``v i = P``."""
+
+    P = Parameter(2000.0, "W", "power taken")
+
+    def equations(self):
+        return super().equations() + [sp.Eq(self.v * self.i, self.P)]
+
+
+@pytest.mark.parametrize("bounded, explicit", [(True, True), (False, False)])
+def test_an_unknown_set_to_a_positive_parameter_is_a_positive_coefficient(bounded, explicit):
+    # v = V with V > 0 by its bounds: the load's current P = v i is i = P / v; behind a
+    # source whose V may be 0 (ConstantVoltage, no bounds) it stays a solver's unknown
+    from fchv_dae.core.structure import causalize
+
+    def system():
+        # (and an RC branch on the bus: a state, something to integrate)
+        src = _Bus() if bounded else ConstantVoltage(V=500.0)
+        s = System("s", src=src, load=_PowerLoad(), gnd=Ground(), c=Capacitor(C=1e-3, v0=0.0),
+                   r=Resistor(R=10.0))
+        s.connect(s.src.p, s.load.p)
+        s.connect(s.load.n, s.src.n, s.gnd.p)
+        s.connect(s.src.p, s.r.p)
+        s.connect(s.r.n, s.c.p)
+        s.connect(s.c.n, s.gnd.p)
+        return s
+
+    flat = flatten(system())
+    implicit = [n for st in causalize(flat) if st[0] == "implicit" for n in st[1]]
+    assert ("load.i" not in implicit) is explicit, implicit
+    ds = compile_model(system()).simulate(np.linspace(0.0, 0.01, 3))
+    np.testing.assert_allclose(ds["load.i"].values, 2000.0 / 500.0, rtol=1e-10)
