@@ -170,9 +170,11 @@ NEWTON_ITERATIONS = 6
 #: Largest residual entry a consistent initialisation leaves (both solvers).
 NEWTON_ABSTOL = 1e-10
 #: Largest implicit block solved in one call. The unrolled iterations grow with the
-#: cube of its size (a symbolic QR per iteration): the paper vehicle's 7 unknowns give
-#: 2,411 operations; a ladder of constant-power loads with 19 unknowns 23,800, with 39
-#: 170,000 (a 15 MB model, a 40 s C compile). Larger blocks keep the rootfinders alone.
+#: cube of its size (a symbolic QR per iteration): the paper vehicle's 7 unknowns gave
+#: 2,411 operations (its 4 since the causalisation knows positive constants and a
+#: bus held at a bounded parameter: 1,237 instructions); a ladder of constant-power
+#: loads with 19 unknowns 23,800, with 39 170,000 (a 15 MB model, a 40 s C compile).
+#: Larger blocks keep the rootfinders alone.
 SETTLE_MAX_UNKNOWNS = 20
 #: Most input segments one call of :meth:`CompiledModel._build_kinks` takes.
 KINK_RUN = 16
@@ -624,8 +626,8 @@ class CompiledModel:
 
     def _build_settle(self, ns: int) -> ca.Function:
         """The consistent re-initialisation as one call: :data:`NEWTON_ITERATIONS`
-        Newton iterations on the implicit unknowns, unrolled (the paper vehicle's 7 x 7
-        Jacobian has 14 nonzeros), then the residual and the guards and conditions at
+        Newton iterations on the implicit unknowns, unrolled (the paper vehicle's 4 x 4
+        Jacobian has 8 nonzeros), then the residual and the guards and conditions at
         the result: ``(zz, [x, p, d, u, du, t]) -> (zz, F, [g; c])`` (the residual
         itself, checked entry by entry: CasADi's ``norm_inf`` of a NaN vector is 0).
         Built for blocks of up to :data:`SETTLE_MAX_UNKNOWNS`.
