@@ -1752,26 +1752,29 @@ class CompiledModel:
             log.append(self._log_entry(te, self.event_names[e], d_old, d_new))
 
     def _primary(self):
-        for k, n in enumerate(self.d_names):
-            if self.info[n].labels:
-                return k
-        return 0 if self.d_names else None
+        """The index of the first discrete with labels (the mode the log names), else of
+        the first discrete (None: none), found once per model."""
+        k = self.__dict__.get("_primary_k", -1)
+        if k == -1:
+            k = next((i for i, n in enumerate(self.d_names) if self.info[n].labels),
+                     0 if self.d_names else None)
+            self._primary_k = k
+        return k
 
     def _log_entry(self, te, name, d_old, d_new):
         k = self._primary()
 
         def lab(v):
-            if k is None:
-                return ""
             labels = self.info[self.d_names[k]].labels
             return str(labels.get(int(round(v)), v)) if labels else f"{v:g}"
 
-        changes = {n: (float(a), float(b)) for n, a, b in
-                   zip(self.d_names, d_old, d_new, strict=True) if a != b}
+        # (the changed entries found by numpy, the mode's index found once per model)
+        changed = np.flatnonzero(d_old != d_new)
         return {"time": float(te), "guard": name,
                 "from": lab(d_old[k]) if k is not None else "",
                 "to": lab(d_new[k]) if k is not None else "",
-                "changes": ";".join(f"{n}:{a:g}->{b:g}" for n, (a, b) in changes.items())}
+                "changes": ";".join(f"{self.d_names[i]}:{float(d_old[i]):g}->"
+                                    f"{float(d_new[i]):g}" for i in changed)}
 
 
 def _slope_changes(tt, yy, rtol=1e-9):
