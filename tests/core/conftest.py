@@ -10,7 +10,18 @@ from fchv_dae.components.electrical import (
     HysteresisSwitch,
     Resistor,
 )
-from fchv_dae.core import System
+from fchv_dae.core import System, codegen
+
+needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
+
+
+def identical(a, b):
+    """Datasets equal in every value and attribute but the time they were made."""
+    a, b = a.copy(), b.copy()
+    for ds in (a, b):
+        for k in ("date_created", "history"):
+            ds.attrs.pop(k, None)
+    return a.identical(b)
 
 
 def rc_circuit(R=100.0, C=1e-3, V=10.0):

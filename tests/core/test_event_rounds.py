@@ -27,7 +27,7 @@ from fchv_dae.core import (
 )
 from fchv_dae.errors import TerminalEventError
 
-needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
+from .conftest import identical, needs_cc
 
 
 class TimedLoad(OnePort):
@@ -86,15 +86,6 @@ def _model(jit=True, e_stop=None, s0=0.3):
     t = np.arange(0.0, 41.0)
     s.load.set_table("p_ref", t, np.random.default_rng(3).uniform(5.0, 24.0, t.size))
     return compile_model(s, SolverOptions(jit=jit)), np.arange(0.0, 40.25, 0.5)
-
-
-def identical(a, b):
-    """Datasets equal in every value and attribute but the time they were made."""
-    a, b = a.copy(), b.copy()
-    for ds in (a, b):
-        for k in ("date_created", "history"):
-            ds.attrs.pop(k, None)
-    return a.identical(b)
 
 
 def _counted(m, monkeypatch):

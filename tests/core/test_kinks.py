@@ -23,7 +23,6 @@ from fchv_dae.core import (
     System,
     Variable,
     When,
-    codegen,
     compile_model,
     der,
 )
@@ -31,7 +30,7 @@ from fchv_dae.core.casadi_backend import KINK_RUN
 from fchv_dae.errors import TerminalEventError
 from fchv_dae.simulation import VEHICLE_OPTIONS, cached_model
 
-needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
+from .conftest import identical, needs_cc
 
 
 class Load(OnePort):
@@ -84,15 +83,6 @@ def _load_model(with_events, limit=None, jit=True, kink_step0=None):
     t = np.arange(0.0, 121.0)
     s.load.set_table("p_ref", t, np.random.default_rng(7).uniform(5.0, 24.9, t.size))
     return compile_model(s, SolverOptions(jit=jit, kink_step0=kink_step0)), t
-
-
-def identical(a, b):
-    """Datasets equal in every value and attribute but the time they were made."""
-    a, b = a.copy(), b.copy()
-    for ds in (a, b):
-        for k in ("date_created", "history"):
-            ds.attrs.pop(k, None)
-    return a.identical(b)
 
 
 def _count(m, monkeypatch):

@@ -14,11 +14,10 @@ from fchv_dae.core import SolverOptions, codegen, compile_model
 from fchv_dae.core.casadi_backend import METHODS
 from fchv_dae.errors import ParameterError
 
-from .conftest import hysteresis_circuit
+from .conftest import hysteresis_circuit, needs_cc
 
 REPO = Path(__file__).resolve().parents[2]
 
-needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
 
 
 def _hyst_event_times(t_end=1.0):
