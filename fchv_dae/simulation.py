@@ -50,7 +50,10 @@ from .vehicles import resolve_path
 #: HWFET -6 %, WLTC 3b -13 %, NEDC unchanged, hydrogen within 2e-9. NEDC's kinks start
 #: grid calls, which keep the estimate: the same first step for every grid call was
 #: 3.5 % slower there, for the grid calls from a kink only 1-2.7 % faster (four more
-#: integrators to compile: not done).
+#: integrators to compile: not done). Again with the model's four implicit unknowns
+#: (the causalisation's positive coefficients), step attempts of the calls from a kink
+#: replayed at 4 ms: HWFET -3.7 %, UDDS -0.2 %, WLTC 3b +0.1 %; at 5 ms -5.3 %, +0.9 %,
+#: +0.2 % (HWFET prefers 7 ms, -7.8 %; UDDS and WLTC 3b 3 ms): 3 ms kept.
 VEHICLE_OPTIONS = SolverOptions(reltol=3e-6, abstol=1e-8, event_tol=1e-6, jit=True,
                                 kink_step0=3e-3)
 
