@@ -65,11 +65,13 @@ class SympyToCasadi:
         if isinstance(e, sp.Pow):
             b, x = e.args
             cb = self(b)
-            if x.is_Rational and x.q == 2:
-                # half-integer powers (sympy writes 1/sqrt(a) as a**(-1/2)) through
-                # sqrt and products: C's pow() was 2.6 % of a UDDS run (the tyre slip's
-                # (v^2 + v_eps^2)**(-1/2) and its Jacobian's **(-3/2))
-                return ca.sqrt(cb) ** int(x.p)
+            if x == sp.Rational(-1, 2):
+                # sympy writes 1/sqrt(a) as a**(-1/2): through sqrt, so that neither it
+                # nor its derivative calls C's pow() (the tyre slip's (v^2 +
+                # v_eps^2)**(-1/2) and its Jacobian's **(-3/2) were 2.6 % of a UDDS run).
+                # Not a**(3/2) as sqrt(a)*a: CasADi differentiates that to a/(2 sqrt(a)),
+                # NaN at a = 0 where pow's derivative is 0 (found by review)
+                return 1.0 / ca.sqrt(cb)
             if x == -1:
                 return 1.0 / cb
             if x.is_Integer:

@@ -17,24 +17,38 @@ a = sp.Symbol("a", positive=True)
 POINTS = [1e-3, 0.37, 1.0, 2.0, 17.5, 4.2e3]
 
 
-@pytest.mark.parametrize("expr", [a ** sp.Rational(-1, 2), a ** sp.Rational(3, 2),
-                                  a ** sp.Rational(-3, 2), a ** sp.Rational(5, 2),
-                                  1 / sp.sqrt(a**2 + 0.01), sp.sqrt(a)])
-def test_half_integer_powers_use_sqrt(expr):
-    """A half-integer power is a sqrt and products (C's pow() is ~20x the cost of
-    sqrt on this machine and was 2.6 % of a UDDS run): no pow in the expression or
-    its derivative, and the values those of sympy's to a few ulp."""
+@pytest.mark.parametrize("expr", [a ** sp.Rational(-1, 2), 1 / sp.sqrt(a**2 + 0.01),
+                                  sp.sqrt(a), a ** sp.Rational(3, 2), a ** sp.Rational(-3, 2),
+                                  a ** sp.Rational(5, 2)])
+def test_powers_against_sympy(expr):
+    """Values and derivatives those of sympy (30 digits) to a few ulp; 1/sqrt(a) (and
+    sqrt(a)) without C's pow() (~20x the cost of sqrt on this machine; the tyre slip's
+    1/sqrt(v^2 + v_eps^2) and its Jacobian's pow(., -1.5) were 2.6 % of a UDDS run)."""
     x = ca.SX.sym("a")
     out = SympyToCasadi({a: x})(expr)
     f = ca.Function("f", [x], [out, ca.jacobian(out, x)])
-    for text in (str(out), str(f.call([x])[1])):
-        assert "pow(" not in text, text
+    if expr.as_base_exp()[1] in (sp.Rational(-1, 2), sp.Rational(1, 2)):
+        for text in (str(out), str(f.call([x])[1])):
+            assert "pow(" not in text, text
     for v in POINTS:
         ref = float(sp.N(expr.subs(a, v), 30))
         dref = float(sp.N(sp.diff(expr, a).subs(a, v), 30))
         val, dval = (float(r) for r in f(v))
         assert val == pytest.approx(ref, rel=4 * np.finfo(float).eps)
         assert dval == pytest.approx(dref, rel=8 * np.finfo(float).eps)
+
+
+@pytest.mark.parametrize("q, value, slope", [
+    (sp.Rational(3, 2), 0.0, 0.0), (sp.Rational(5, 2), 0.0, 0.0), (sp.Rational(1, 2), 0.0, np.inf),
+    (sp.Rational(-1, 2), np.inf, -np.inf), (sp.Rational(-3, 2), np.inf, -np.inf)])
+def test_powers_at_zero(q, value, slope):
+    """At a = 0 the limits, never NaN: h**(3/2) (sympy's h*sqrt(h)) of a tank draining
+    from empty has the derivative 0 there (written sqrt(h)*h its derivative was
+    a/(2 sqrt(a)) = NaN, and the integrator failed at t = 0; found by review)."""
+    x = ca.SX.sym("a")
+    out = SympyToCasadi({a: x})(a**q)
+    val, dval = (float(r) for r in ca.Function("f", [x], [out, ca.jacobian(out, x)])(0.0))
+    assert val == value and dval == slope
 
 
 def test_other_rational_powers_keep_pow():
