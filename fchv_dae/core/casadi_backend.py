@@ -949,17 +949,24 @@ class CompiledModel:
             vals.update(derived)
         if check_bounds:
             self.check_bounds({k: vals[k] for k in (params or {})})
+            # the values the model was built with too (a component's constructor
+            # arguments are not checked there; the causalisation trusts the bounds:
+            # a bus bounded above 0 V divides by its voltage)
+            self.check_bounds({k: vals[k] for k in self.p_names if k not in (params or {})},
+                              " (the value the model was built with; set it on the "
+                              "component or pass it in params)")
             self.check_bounds({k: vals[k] for k in self.derived_names})
         return vals
 
-    def check_bounds(self, values: dict) -> None:
+    def check_bounds(self, values: dict, source: str = "") -> None:
         """ParameterError for the first value outside its parameter's bounds (or not an
-        integer where the parameter is declared ``integer=True``)."""
+        integer where the parameter is declared ``integer=True``); ``source`` ends the
+        message."""
         for k, fv in values.items():
             info = self.info[k]
             if info.integer and fv != round(fv):
                 raise ParameterError(f"parameter {k!r} = {fv} must be a whole number "
-                                     f"({info.description})")
+                                     f"({info.description}){source}")
             lo, hi = info.bounds
             if (lo is not None and fv < lo) or (hi is not None and fv > hi):
                 how = (f" (derived: {k} = {sp.sstr(self.flat.derived[k])})"
@@ -967,7 +974,7 @@ class CompiledModel:
                 hint = (" (a fraction: 70 % is 0.7)" if (lo, hi) == (0.0, 1.0)
                         and 1 < fv <= 100 else "")
                 raise ParameterError(f"parameter {k!r} = {fv} is outside its bounds "
-                                     f"[{lo}, {hi}] ({info.unit}){how}{hint}")
+                                     f"[{lo}, {hi}] ({info.unit}){how}{hint}{source}")
 
     def parameter_vector(self, params: dict | None) -> np.ndarray:
         """Parameter values in the order of ``p_names`` (see :meth:`parameter_values`)."""

@@ -249,3 +249,22 @@ def test_an_unknown_set_to_a_positive_parameter_is_a_positive_coefficient(bounde
     assert ("load.i" not in implicit) is explicit, implicit
     ds = compile_model(system()).simulate(np.linspace(0.0, 0.01, 3))
     np.testing.assert_allclose(ds["load.i"].values, 2000.0 / 500.0, rtol=1e-10)
+
+
+def test_a_value_the_model_was_built_with_is_checked_against_its_bounds():
+    # the causalisation trusts the bounds (i = P / v on a bus bounded above 0 V): a
+    # constructor value outside them is refused at the simulation, as a params value is
+    # (before: not checked; with the bus at 0 V the load's current came out inf)
+    from fchv_dae.errors import ParameterError
+
+    s = System("s", src=_Bus(V=0.0), load=_PowerLoad(), gnd=Ground(),
+               c=Capacitor(C=1e-3, v0=0.0), r=Resistor(R=10.0))
+    s.connect(s.src.p, s.load.p, s.r.p)
+    s.connect(s.r.n, s.c.p)
+    s.connect(s.load.n, s.src.n, s.c.n, s.gnd.p)
+    m = compile_model(s)
+    with pytest.raises(ParameterError, match=r"'src\.V' = 0\.0 is outside its bounds "
+                                             r"\[10\.0, 2000\.0\].*built with"):
+        m.simulate(np.linspace(0.0, 0.01, 3))
+    ds = m.simulate(np.linspace(0.0, 0.01, 3), params={"src.V": 400.0})
+    np.testing.assert_allclose(ds["load.i"].values, 2000.0 / 400.0, rtol=1e-10)

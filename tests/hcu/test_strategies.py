@@ -116,7 +116,7 @@ def test_battery_cannot_pass_full_charge():
             return [e for e in eqs if e.lhs != self.p_fc_ref] + [
                 sp.Eq(self.p_fc_ref, self.p_fc_max.u)]
 
-    veh = fd.vehicles.paper_fchv(controller=Greedy(soc_on=0.99, soc_off=1.5))
+    veh = fd.vehicles.paper_fchv(controller=Greedy(soc_on=0.99, soc_off=1.0))
     with pytest.raises(TerminalEventError, match="battery is full"):
         _quiet_sim(veh, "ECE15", **{"battery.soc0": 0.97})
 
