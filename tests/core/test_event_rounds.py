@@ -73,7 +73,7 @@ class TimedLoad(OnePort):
         return ev
 
 
-def _model(jit=True, e_stop=None, s0=0.3):
+def _model(jit=True, e_stop=None, s0=0.3, event_tol=1e-9, p_const=None):
     """The load behind 10 V and 1 ohm, asked a random 1 Hz table between 5 and 24 W
     (below the 25 W where v*i = P loses its solution); outputs every 0.5 s (the ticks
     fall between them; with ``s0 = 0`` on the table's kinks, the ends of the loop's
@@ -84,8 +84,11 @@ def _model(jit=True, e_stop=None, s0=0.3):
     s.connect(s.r.n, s.load.p)
     s.connect(s.load.n, s.src.n, s.gnd.p)
     t = np.arange(0.0, 41.0)
-    s.load.set_table("p_ref", t, np.random.default_rng(3).uniform(5.0, 24.0, t.size))
-    return compile_model(s, SolverOptions(jit=jit)), np.arange(0.0, 40.25, 0.5)
+    p = (np.random.default_rng(3).uniform(5.0, 24.0, t.size) if p_const is None
+         else np.full(t.size, p_const))
+    s.load.set_table("p_ref", t, p)
+    return (compile_model(s, SolverOptions(jit=jit, event_tol=event_tol)),
+            np.arange(0.0, 40.25, 0.5))
 
 
 def _counted(m, monkeypatch):
@@ -134,19 +137,43 @@ def test_a_round_in_one_call_gives_the_loops_own_numbers(jit, monkeypatch):
 
 @needs_cc
 def test_events_at_the_segments_ends(monkeypatch):
-    # the clock from 0: every tick located at a table kink, within rounding of the end
-    # of the loop's segment (where the guards after the round are not the next
-    # segment's: those are evaluated at its own start)
-    m, t = _model(s0=0.0)
+    # the clock from 0.1 ms with a loose event_tol (1 ms): some ticks are located at
+    # the end of the loop's segment, a table kink, within rounding (the guards after
+    # the round are then not the next segment's: that one evaluates its own at its
+    # start, as the loop's own path does)
+    m, t = _model(s0=1e-4, event_tol=1e-3)
+    m.simulate(t[:3])
+    at_end, fire = [], m._fire_round
+
+    def recorded(fired, te, *a):
+        at_end.append(abs(te - round(te)) <= 1e-14 * max(1.0, abs(te)))
+        return fire(fired, te, *a)
+
+    monkeypatch.setattr(m, "_fire_round", recorded)
+    on = m.simulate(t)
+    monkeypatch.setattr(m, "_fire_round", lambda *a: None)
+    off = m.simulate(t)
+    assert identical(on, off)
+    assert sum(at_end) > 0 and len(at_end) > 60, (sum(at_end), len(at_end))
+
+
+def test_a_solve_that_misses_the_tolerance_is_the_loops(monkeypatch):
+    # 24.9 W, 0.1 W below the fold of i (10 - i) = P: switched on from i = 0, Newton
+    # needs 8 iterations, more than the compiled round's 6, so those rounds are the
+    # loop's (whose rootfinders take over); the same Dataset
+    m, t = _model(jit=codegen.compiler() is not None, p_const=24.9)
     m.simulate(t[:3])
     seen = _counted(m, monkeypatch)
     on = m.simulate(t)
     monkeypatch.setattr(m, "_events", None)
     off = m.simulate(t)
     assert identical(on, off)
-    ticks = on["event_time"].values[on["event_guard"].values == "tick"]
-    np.testing.assert_allclose(ticks, np.arange(1, 40), rtol=0, atol=1e-6)  # (40 s: the end)
-    assert seen["taken"] > 60, seen
+    # the loop's: the 20 arms while on, and all 40 ticks (on: 8 iterations from i = 0;
+    # off: from next to the fold Newton's first step overshoots to i = -35, and it
+    # needs more than 6 back to 0); the notes and the arms while off are taken
+    assert seen["loop"] == 60 and seen["taken"] == 60, seen
+    np.testing.assert_allclose(on["load.i"].values[on["load.on"].values == 1],
+                               5 - np.sqrt(25 - 24.9), rtol=1e-9)
 
 
 def test_a_terminal_event_is_the_loops_own(monkeypatch):
