@@ -330,33 +330,21 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
         + (f"\n{hint}" if hint else ""), over_txt, under_names))
 
 
-def _provably_positive(a: sp.Basic, positive: set[sp.Symbol]) -> bool:
-    """True when ``a`` is a positive number times powers of symbols in ``positive``."""
+def _sign(a: sp.Basic, positive: set[sp.Symbol]) -> int:
+    """+1 or -1 when ``a`` is provably a positive or negative number times powers of
+    symbols in ``positive`` (strictly positive: see :func:`causalize`), else 0 (zero,
+    or nothing provable)."""
     sign = 1
     for f in sp.Mul.make_args(a):
         if f.is_Number:
-            sign *= 1 if f > 0 else -1 if f < 0 else 0
-            continue
-        base = f.base if isinstance(f, sp.Pow) and f.exp.is_Number else f
-        if base not in positive:
-            return False
-    return sign > 0
-
-
-def _positive_coefficient(a: sp.Basic, positive: set[sp.Symbol]) -> bool:
-    """True when ``a`` is provably non-zero: a non-zero number, or a product of
-    powers of parameters that are declared strictly positive (lower bound > 0)."""
-    if a.is_Number:
-        return a != 0
-    for f in sp.Mul.make_args(a):
-        if f.is_Number:
             if f == 0:
-                return False
+                return 0
+            sign *= 1 if f > 0 else -1
             continue
         base = f.base if isinstance(f, sp.Pow) and f.exp.is_Number else f
         if base not in positive:
-            return False
-    return True
+            return 0
+    return sign
 
 
 def causalize(flat, structure: Structure | None = None) -> list[tuple]:
@@ -371,9 +359,9 @@ def causalize(flat, structure: Structure | None = None) -> list[tuple]:
     st = structure or flat.structure
     # strictly positive: parameters whose lower bound is, and physical constants (which
     # cannot be set) whose value is; ``3600 der(it) = i`` is then der(it) = i/3600,
-    # not a one-unknown implicit block (the paper vehicle's battery: its seven
-    # implicit unknowns became six, and the Rosenbrock method's error test and matrix
-    # one smaller)
+    # not a one-unknown implicit block (the paper vehicle's battery; with the unknowns
+    # that join the set below, its seven implicit unknowns became four, and the
+    # Rosenbrock method's error test and matrix smaller)
     positive = {sp.Symbol(n) for n, v in flat.info.items()
                 if v.kind == "parameter" and ((v.bounds[0] is not None and v.bounds[0] > 0)
                                               or (v.constant and flat.parameters[n] > 0))}
@@ -386,13 +374,13 @@ def causalize(flat, structure: Structure | None = None) -> list[tuple]:
             r = flat.equations[i].residual
             if not any(pw.has(v) for pw in r.atoms(sp.Piecewise)):
                 a = sp.diff(r, v)
-                if not a.has(v) and _positive_coefficient(sp.factor_terms(a), positive):
+                if not a.has(v) and _sign(sp.factor_terms(a), positive):
                     b = r.xreplace({v: sp.Integer(0)})
                     steps.append(("explicit", name, -b / a))
                     # an unknown set to a positive expression is positive where it is a
                     # coefficient later (a bus voltage held at a positively bounded
                     # parameter: the currents from powers P = v i then explicit too)
-                    if _provably_positive(sp.factor_terms(-b / a), positive):
+                    if _sign(sp.factor_terms(-b / a), positive) > 0:
                         positive.add(v)
                     continue
         steps.append(("implicit", [st.unknowns[st.matching[i]] for i in block], list(block)))
