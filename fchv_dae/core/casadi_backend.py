@@ -1758,24 +1758,21 @@ class CompiledModel:
         for e in np.flatnonzero(fired):
             log.append(self._log_entry(te, self.event_names[e], d_old, d_new))
 
-    def _primary(self):
+    @functools.cached_property
+    def _primary(self) -> int | None:
         """The index of the first discrete with labels (the mode the log names), else of
-        the first discrete (None: none), found once per model."""
-        k = self.__dict__.get("_primary_k", -1)
-        if k == -1:
-            k = next((i for i, n in enumerate(self.d_names) if self.info[n].labels),
-                     0 if self.d_names else None)
-            self._primary_k = k
-        return k
+        the first discrete (None: none)."""
+        return next((i for i, n in enumerate(self.d_names) if self.info[n].labels),
+                    0 if self.d_names else None)
 
     def _log_entry(self, te, name, d_old, d_new):
-        k = self._primary()
+        k = self._primary
 
         def lab(v):
             labels = self.info[self.d_names[k]].labels
             return str(labels.get(int(round(v)), v)) if labels else f"{v:g}"
 
-        # (the changed entries found by numpy, the mode's index found once per model)
+        # (the changed entries found by numpy)
         changed = np.flatnonzero(d_old != d_new)
         return {"time": float(te), "guard": name,
                 "from": lab(d_old[k]) if k is not None else "",
