@@ -56,8 +56,9 @@ def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
 
     t0 = time.perf_counter()
     try:
-        out = {str(k): float(v) for k, v in dict(evaluate(dict(params), cycle, vehicle,
-                                                          controller)).items()}
+        with _warnings_named(params, cycle):
+            out = {str(k): float(v) for k, v in dict(evaluate(dict(params), cycle, vehicle,
+                                                              controller)).items()}
         bad = [k for k in out if not metric_name_ok(k)]
         if bad:
             raise StudyError(f"the evaluator returned {bad[0]!r}, which is not a metric name "
@@ -65,6 +66,32 @@ def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
         return "ok", "", out, time.perf_counter() - t0
     except Exception as exc:
         return "failed", f"{type(exc).__name__}: {exc}"[:500], {}, time.perf_counter() - t0
+
+
+def run_label(params: dict, cycle: str) -> str:
+    """The run a message belongs to: its cycle and design point."""
+    def value(v):
+        return f"{v:.6g}" if isinstance(v, numbers.Real) else str(v)
+
+    return f"run {cycle} " + (", ".join(f"{k}={value(v)}" for k, v in sorted(params.items()))
+                              or "(defaults)")
+
+
+@contextlib.contextmanager
+def _warnings_named(params: dict, cycle: str) -> Iterator[None]:
+    """Warnings of one evaluation re-issued with the run they belong to (in a worker,
+    several runs' warnings reached the terminal with nothing to tell them apart)."""
+    import warnings
+
+    caught: list = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield
+    finally:
+        label = run_label(params, cycle)
+        for w in caught:
+            warnings.warn_explicit(f"{label}: {w.message}", w.category, w.filename, w.lineno)
 
 
 class InlineExecutor(Executor):

@@ -24,7 +24,7 @@ import xarray as xr
 from fchv_dae.errors import StudyError, StudyInterrupted
 from fchv_dae.study import execute
 from fchv_dae.study.spec import Study, kind_module
-from fchv_dae.study.store import Store, now, point_id
+from fchv_dae.study.store import COMPLETE, STATUS, UNFINISHED, Store, now, point_id
 
 
 class Context:
@@ -131,14 +131,20 @@ def run_study(study: Study | str | Path, out: str | Path, workers: int = 1,
     try:
         with execute.interrupts(), Store(out, study, var_attrs, restart,
                                          retry_failed) as store:
+            was = store.attrs.get(STATUS)
+            # every checkpoint says so until the study finishes (Ctrl-C, SIGTERM, kill -9)
+            store.attrs[STATUS] = UNFINISHED
             with execute.executor(workers, scheduler, client) as ex:
                 ctx = Context(study, store, ex, evaluate or execute.simulate_metrics, timeout,
                               progress, planned)
                 kind.run(study, ctx)
                 ctx.flush()
             finished = True
-            if store.dirty:
+            if store.dirty or was != COMPLETE:
+                store.set_attr(STATUS, COMPLETE)
                 store.set_attr("finished", now())
+            else:  # resumed with nothing to do: the archive is left as it is
+                store.attrs[STATUS] = was
             ds = store.dataset()
         execute.check_interrupt()  # a signal in the last phase: said, not lost
         return ds

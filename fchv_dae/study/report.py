@@ -16,7 +16,7 @@ import xarray as xr
 from fchv_dae.errors import StudyError
 from fchv_dae.study import doe
 from fchv_dae.study.spec import Study
-from fchv_dae.study.store import metric_units, records_of
+from fchv_dae.study.store import COMPLETE, STATUS, metric_units, records_of
 
 
 def _points(ds: xr.Dataset) -> dict[str, dict]:
@@ -51,6 +51,9 @@ def summary_text(ds: xr.Dataset) -> str:
              + ", cycles " + ", ".join(f"{c} ({w:.3g})" for c, w in study.weights.items()),
              f"runs: {len(st)} - ok {st.count('ok')}, failed {st.count('failed')}, invalid "
              f"{st.count('invalid')} (physically invalid: kept out of fits)"]
+    status = ds.attrs.get(STATUS)
+    if status is not None and status != COMPLETE:
+        lines.insert(1, f"status: {status}")
     bad = [i for i, s in enumerate(st) if s != "ok"]
     for i in bad[:SHOWN_NOT_OK]:
         lines.append(f"  {st[i]} {ds['key'].values[i]}: {ds['message'].values[i]}")

@@ -74,10 +74,15 @@ MARK = "fchv_study_archive"
 FORMAT = 2
 #: Global attribute holding the SHA-256 of the archive's content (:func:`content_digest`).
 CHECKSUM = "content_sha256"
+#: the archive attribute that says whether the study finished (``fchv study show``);
+#: an archive of an earlier fchv-dae has none
+STATUS = "study_status"
+COMPLETE = "complete"
+UNFINISHED = "unfinished: interrupted or still running; run the same command to resume"
 #: Roles of the evaluations (those the kinds ask for).
 ROLES = ("baseline", "design", "confirm", "sweep", "direct")
 _SUFFIX_UNITS = (("_g_per_100km", "g/(100 km)"), ("_kmh", "km/h"), ("_km", "km"),
-                 ("_g", "g"), ("_w", "W"), ("_J", "J"), ("_s", "s"))
+                 ("_g", "g"), ("_w", "W"), ("_J", "J"), ("_s", "s"), ("_pct", "%"))
 
 
 def metric_units(name: str) -> str:
