@@ -209,13 +209,18 @@ def _simulate_one(a, veh, cyc, params, keep, out, prefix=""):
         msg = exc.args[0] if exc.args else exc
         if out and partial is not None and partial.sizes.get("time", 0):
             kept = _partial_path(out)
-            save_netcdf(partial, kept)  # (an interrupt during the write: no file)
+            save_netcdf(partial, kept, cf_names=a.cf_names)  # (interrupted: no file)
             # one line: the error, then where its partial result is
             exc.args = (f"{prefix}{msg}; the simulation stopped at t = {exc.time:.6g} s, "
                         f"what was computed up to there is in {kept}", *exc.args[1:])
         elif prefix:
             exc.args = (f"{prefix}{msg}", *exc.args[1:])
         raise
+
+
+def _saver(save, a):
+    """``save`` with the file's naming (``--cf-names``)."""
+    return lambda ds, path: save(ds, path, cf_names=a.cf_names)
 
 
 def _write_run(ds, out, fig, written, save, announce=True):
@@ -277,7 +282,7 @@ def cmd_simulate(a):
     # file: tests/robust/test_write_signals.py), and a closed stdout does not stop the
     # command (say): `| head -1` still writes both files
     with _no_file_if_stopped() as written:
-        _write_run(ds, a.out, a.plot, written, save_netcdf)
+        _write_run(ds, a.out, a.plot, written, _saver(save_netcdf, a))
     return 0
 
 
@@ -309,7 +314,7 @@ def cmd_optimal(a):
         f"{at['distance_km']:.3f} km)")
     _say_rows(at, vehicles.presentation(veh).optimum_headline)
     with _no_file_if_stopped() as written:  # as in cmd_simulate
-        _write_run(ds, a.out, a.plot, written, save)
+        _write_run(ds, a.out, a.plot, written, _saver(save, a))
     return 0
 
 
@@ -489,7 +494,7 @@ def _simulate_cycles(a, veh, cycs, params) -> int:
             out, fig = outs[cyc.name]
             ds = _simulate_one(a, veh, cyc, params, keep, out, prefix=f"{cyc.name}: ")
             # saved before its row is printed
-            _write_run(ds, out, fig, written, save_netcdf, announce=False)
+            _write_run(ds, out, fig, written, _saver(save_netcdf, a), announce=False)
             row = [cyc.name] + [fmt.format(int(ds.attrs[m]) if fmt == "{:d}" else ds.attrs[m])
                                 if m in ds.attrs else "-" for m, _, fmt in columns]
             say(_table_line(row, widths))
@@ -500,8 +505,7 @@ def _simulate_cycles(a, veh, cycs, params) -> int:
 
 def _open_run(path):
     """A saved run read into memory (the file closed), or one line on what is wrong."""
-    import xarray as xr
-
+    from .core.results import load_netcdf
     from .errors import OutputError
 
     if os.path.isdir(path):
@@ -511,8 +515,7 @@ def _open_run(path):
         raise OutputError(f"{path!r} does not exist; give a .nc file written by fchv simulate "
                           "or fchv optimal")
     try:
-        with xr.open_dataset(path, engine="netcdf4", cache=False) as ds:
-            ds = ds.load()
+        ds = load_netcdf(path)
     except (OSError, ValueError) as exc:
         raise OutputError(f"{path!r} is not a readable netCDF file ({exc})") from None
     if "time" not in ds.coords:
@@ -587,6 +590,9 @@ def build_parser():
     s.add_argument("--vehicle", help="vehicle name (default: the registry's first; see "
                    "fchv vehicles)")
     s.add_argument("--out", help="netCDF output path")
+    s.add_argument("--cf-names", action="store_true",
+                   help="CF-safe variable names in the file (part__x for part.x, "
+                   "the path kept as an attribute; fchv plot/export read both)")
     s.add_argument("--plot", help="PNG figure path")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value: "
                    "a number in the parameter's unit (fchv params) or a quantity, 8kW, "
@@ -614,6 +620,9 @@ def build_parser():
     o.add_argument("--cycle", default="NEDC", help="cycle name or CSV path (default NEDC)")
     o.add_argument("--vehicle", help="vehicle name (see fchv vehicles)")
     o.add_argument("--out", help="netCDF output path")
+    o.add_argument("--cf-names", action="store_true",
+                   help="CF-safe variable names in the file (part__x for part.x, "
+                   "the path kept as an attribute; fchv plot/export read both)")
     o.add_argument("--plot", help="figure path (PNG, PDF, SVG, ...)")
     o.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     o.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],

@@ -17,7 +17,7 @@ vehicle that declares none gets the speed and mode panels. Each variable is draw
 over its own time coordinate (a DP result's per-step powers over ``step_time``:
 drawn over ``time`` they failed with "x and y must have same first dimension
 (196,) (195,)") and converted from the unit it states (``units``) to SI before a
-panel's scale (a DP result's hydrogen is in g, a simulation's in kg).
+panel's scale (a DP file of an earlier fchv-dae holds its hydrogen in g, a simulation kg).
 A variable with CF ``flag_values``/``flag_meanings`` (the controller's modes) is
 drawn as steps with the names the dataset itself declares; the drive schedule
 (``speed_ref``) dashed over the vehicle's ``speed``.
@@ -61,7 +61,7 @@ _SI_UNITS = frozenset({"", "1", "-", "s", "m", "m/s", "kg", "W", "J", "V", "A", 
 def si_factor(units) -> float:
     """The factor from a variable's ``units`` to its SI unit (``g``: 1e-3, ``kW``: 1e3;
     1 for an SI unit or one pint does not know): a panel's ``scale`` starts from SI, and
-    a DP result holds its hydrogen in g where a simulation holds kg."""
+    a DP file of an earlier version holds its hydrogen in g where a simulation holds kg."""
     text = str(units or "").strip()
     if text in _SI_UNITS:
         return 1.0

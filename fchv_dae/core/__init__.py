@@ -35,6 +35,7 @@ _LAZY = {
     "compile_model": ".solver.compile",
     "simulate": ".solver.compile",
     "save_netcdf": ".results",
+    "load_netcdf": ".results",
 }
 
 __all__ = [
@@ -42,7 +43,7 @@ __all__ = [
     "CompiledModel", "Component",
     "Connector", "der", "Discrete", "Flange", "FlatEquation", "FlatSystem", "flatten",
     "hysteresis", "Input", "Parameter", "Pin", "Port", "POSITIVE", "RealInput", "RealOutput",
-    "RealSignal", "save_netcdf",
+    "RealSignal", "load_netcdf", "save_netcdf",
     "simulate", "SolverOptions", "Structure", "System", "TFlange", "time", "Variable", "VarInfo",
     "When",
 ]

@@ -5,7 +5,21 @@ One data variable per model variable over the ``time`` coordinate (attrs
 ``flag_values``/``flag_meanings`` where they have labels), time-table inputs,
 the event log over an ``event`` dimension (time, guard, from-mode, to-mode,
 changes) and provenance attributes. Everything is netCDF-serialisable:
-``ds.to_netcdf(path)`` and ``xarray.open_dataset(path)`` round-trip exactly.
+:func:`save_netcdf` and :func:`load_netcdf` round-trip exactly.
+
+**The file form** (:func:`to_file_form`, what :func:`save_netcdf` writes) differs
+from the Dataset in memory only where CF-1.8 asks (issue #29): a time coordinate
+(units ``s``) is stored as ``seconds since 1970-01-01 00:00:00`` (CF 4.4 asks
+every time coordinate for a reference date; a drive cycle's time is elapsed time,
+so the date is nominal, said in the variable's ``comment``), its bounds with it and
+without a ``long_name`` of their own (CF 7.1). On request (``cf_names=True``,
+``fchv simulate --cf-names``) the dotted model paths become CF-safe names
+(``part.sub.x`` -> ``part__sub__x``, the path kept in the variable's
+``fchv_dae_name``; global attributes ``energy_part.e_J`` -> ``energy_part__e_J``);
+:func:`load_netcdf` (and every reader of the package)
+reads either form back to the Dataset that was saved. With xarray alone:
+``xarray.open_dataset(path, decode_times=False)`` keeps the time in seconds (by
+default xarray decodes it to dates from 1970-01-01).
 
 CF-1.8: global ``Conventions``, ``title``, ``history`` and ``date_created``;
 ``units`` and ``long_name`` on every numeric variable (``"1"`` for dimensionless
@@ -70,15 +84,18 @@ def utc_now() -> str:
     return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def cf_complete(ds: xr.Dataset) -> xr.Dataset:
+def cf_complete(ds: xr.Dataset, skip=()) -> xr.Dataset:
     """``ds`` with ``units`` and ``long_name`` on every numeric variable and the
     CF-1.8 global attributes (``title``, ``Conventions``, ``history``, ``date_created``).
 
     Missing ``long_name`` falls back to the variable's name, missing ``units`` on
     a numeric variable to ``"1"`` only when it is an integer (flags, counts);
-    a float variable without units keeps none rather than a wrong one.
+    a float variable without units keeps none rather than a wrong one. The
+    variables named in ``skip`` (bounds) are left as they are.
     """
     for name, var in ds.variables.items():
+        if name in skip:  # a time coordinate's bounds: they take its attributes (CF 7.1)
+            continue
         if var.dtype.kind not in "fiub":
             var.attrs.setdefault("long_name", str(name))
             continue
@@ -242,26 +259,117 @@ COMPRESSION_LEVEL = 1
 
 def netcdf_encoding(ds: xr.Dataset, compress: bool = True) -> dict:
     """Per-variable netCDF4 encoding: zlib (with byte shuffle) on numeric data, and
-    no ``_FillValue`` on a coordinate (CF: a coordinate has no missing values; xarray
-    writes NaN as the fill value of a float one unless told not to)."""
-    enc = {name: {"_FillValue": None} for name in ds.coords
+    no ``_FillValue`` on a coordinate or its bounds (CF 5, 7.1: they have no missing
+    values; xarray writes NaN as the fill value of a float one unless told not to)."""
+    bounds = {ds[n].attrs["bounds"] for n in ds.coords if ds[n].attrs.get("bounds") in ds}
+    enc = {name: {"_FillValue": None} for name in [*ds.coords, *bounds]
            if ds[name].dtype.kind in "fc"}
     if compress:
-        enc.update({name: {"zlib": True, "complevel": COMPRESSION_LEVEL, "shuffle": True}
-                    for name, var in ds.data_vars.items()
-                    if var.dtype.kind in "fiu" and var.ndim > 0})
+        for name, var in ds.data_vars.items():
+            if var.dtype.kind in "fiu" and var.ndim > 0:
+                enc.setdefault(name, {}).update(zlib=True, complevel=COMPRESSION_LEVEL,
+                                                shuffle=True)
     return enc
 
 
-def save_netcdf(ds: xr.Dataset, path, compress: bool = True) -> None:
+#: units of a time coordinate in a file (CF 4.4: "<unit> since <date>"). Choice: the
+#: Unix epoch, as the nominal date of the cycle's start; netCDF tools show it as zero
+FILE_TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+_TIME_CALENDAR = "proleptic_gregorian"
+_TIME_COMMENT = ("elapsed time since the start of the run; the reference date of the units "
+                 "is nominal (CF asks a time coordinate for one)")
+#: what joins the parts of a model path in a CF-safe name (CF 2.3: letters, digits and
+#: underscores); a single underscore is part of the names themselves
+CF_NAME_JOIN = "__"
+#: the variable attribute that keeps a CF-safe variable's model path
+NAME_ATTR = "fchv_dae_name"
+#: the global attribute of a file whose names are CF-safe (value: :data:`CF_NAME_JOIN`)
+NAMES_MARK = "fchv_dae_cf_names"
+
+
+def _time_coordinates(ds: xr.Dataset) -> list[str]:
+    """Coordinates in seconds: the time axis and the DP's step midpoints."""
+    return [str(n) for n, v in ds.coords.items() if v.attrs.get("units") == "s"
+            and v.dtype.kind == "f"]
+
+
+def cf_name(name: str) -> str:
+    """The CF-safe form of a model path (``part.x`` -> ``part__x``)."""
+    return name.replace(".", CF_NAME_JOIN)
+
+
+def to_file_form(ds: xr.Dataset, cf_names: bool = False) -> xr.Dataset:
+    """``ds`` as :func:`save_netcdf` writes it (module docstring: the file form); the
+    argument is left as it is."""
+    ds = ds.copy(deep=False)
+    for name in list(ds.variables):
+        ds[name].attrs = dict(ds[name].attrs)
+    times = _time_coordinates(ds)
+    for name in times:
+        var = ds[name]
+        var.attrs.update(units=FILE_TIME_UNITS, calendar=_TIME_CALENDAR)
+        var.attrs.setdefault("comment", _TIME_COMMENT)
+        bounds = var.attrs.get("bounds")
+        if bounds in ds.variables:
+            ds[bounds].attrs = {k: v for k, v in ds[bounds].attrs.items()
+                                if k not in ("long_name", "units")}
+    ds = cf_complete(ds, skip=[ds[n].attrs.get("bounds") for n in times])
+    if cf_names:
+        rename = {n: cf_name(str(n)) for n in ds.variables if "." in str(n)}
+        taken = [str(n) for n in ds.variables if n not in rename] + list(rename.values())
+        for old, new in rename.items():
+            if taken.count(new) > 1:
+                raise ValueError(f"variable {old!r}: its CF-safe name {new!r} is taken; "
+                                 f"save without cf_names")
+            ds[old].attrs[NAME_ATTR] = old
+        ds = ds.rename(rename)
+        ds.attrs = {cf_name(k): v for k, v in ds.attrs.items()}
+        ds.attrs[NAMES_MARK] = CF_NAME_JOIN
+    return ds
+
+
+def from_file_form(ds: xr.Dataset) -> xr.Dataset:
+    """The Dataset a file's form (:func:`to_file_form`, read with ``decode_times=False``)
+    was made from: seconds on the time coordinates and the model paths back."""
+    for var in ds.coords.values():
+        if var.attrs.get("units") != FILE_TIME_UNITS:
+            continue
+        var.attrs["units"] = "s"
+        if var.attrs.get("calendar") == _TIME_CALENDAR:
+            del var.attrs["calendar"]
+        if var.attrs.get("comment") == _TIME_COMMENT:
+            del var.attrs["comment"]
+        bounds = var.attrs.get("bounds")
+        if bounds in ds.variables:
+            ds[bounds].attrs["units"] = "s"
+    if ds.attrs.get(NAMES_MARK) == CF_NAME_JOIN:
+        rename = {n: v.attrs.pop(NAME_ATTR) for n, v in ds.variables.items()
+                  if NAME_ATTR in v.attrs}
+        ds = ds.rename(rename)
+        del ds.attrs[NAMES_MARK]
+        ds.attrs = {k.replace(CF_NAME_JOIN, "."): v for k, v in ds.attrs.items()}
+    return ds
+
+
+def save_netcdf(ds: xr.Dataset, path, compress: bool = True, cf_names: bool = False) -> None:
     """Write ``ds`` to ``path`` atomically (temporary file, then rename).
 
-    CF attributes are completed first (:func:`cf_complete`); ``compress`` stores
-    numeric variables zlib-compressed (lossless; see :data:`COMPRESSION_LEVEL`).
+    CF attributes are completed first (:func:`cf_complete`) and the time coordinates
+    take their file form (:func:`to_file_form`; ``cf_names``: CF-safe variable names
+    too); ``compress`` stores numeric variables zlib-compressed (lossless; see
+    :data:`COMPRESSION_LEVEL`). :func:`load_netcdf` reads it back.
     """
-    ds = cf_complete(ds.copy(deep=False))
+    ds = to_file_form(ds, cf_names)
     enc = netcdf_encoding(ds, compress)
     atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=enc))
+
+
+def load_netcdf(path) -> xr.Dataset:
+    """A file of :func:`save_netcdf` (a simulation or a DP result) read into memory, the
+    file closed: the Dataset that was saved (time in seconds, model paths as names)."""
+    with xr.open_dataset(path, engine="netcdf4", cache=False, decode_times=False) as ds:
+        ds = ds.load()
+    return from_file_form(ds)
 
 
 def _all_parameters(model, p) -> dict[str, float]:

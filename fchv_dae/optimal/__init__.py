@@ -51,13 +51,14 @@ def simulate_optimum(dp, params: dict | None = None, cycle=None):
     return _problem(vehicle, "simulate_optimum")(dp, params=params, cycle=cycle)
 
 
-def save(ds, path) -> None:
+def save(ds, path, cf_names: bool = False) -> None:
     """Write a result of :func:`optimal` to netCDF atomically, with the CF attributes
     and encoding of a simulation's file (:func:`fchv_dae.core.results.save_netcdf`:
-    title, history, date_created, no fill value on the coordinates)."""
+    title, history, date_created, no fill value on the coordinates, the time
+    coordinates' file form; ``cf_names``: CF-safe names)."""
     from ..core.results import save_netcdf
 
-    save_netcdf(ds, path)
+    save_netcdf(ds, path, cf_names=cf_names)
 
 
 __all__ = ["DPResult", "dynamic_programming", "optimal", "reachable", "replay", "rollout",

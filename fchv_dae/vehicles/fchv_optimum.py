@@ -40,6 +40,7 @@ import numpy as np
 import xarray as xr
 
 from .. import __version__
+from ..core.results import utc_now
 from ..errors import GridError, InfeasibleCycleError, UnreachableTargetError
 from ..optimal.dp import DPResult, dynamic_programming, reachable, rollout
 from .fchv_onoff import OnOff
@@ -272,7 +273,8 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
         "vehicle": getattr(vehicle, "_name", "vehicle"),
         "fchv_dae_version": __version__,
         "user_parameters": json.dumps(user, sort_keys=True),
-        "parameter_values": json.dumps({k: float(v) for k, v in sorted(values.items())}),
+        # "parameters", as a simulation's file (until 0.1: "parameter_values", still read)
+        "parameters": json.dumps({k: float(v) for k, v in sorted(values.items())}),
         "run_time_s": _time.perf_counter() - t_start, "dp_time_s": t_dp,
     })
     ctl.report(ds, u, cost)
@@ -381,8 +383,9 @@ def _dataset(prob, res, soc, u, cost, p, i_fc, fc_bus, soc0, target, kappa):
     ds = xr.Dataset(
         {
             "soc": ("time", soc, {"units": "1", "long_name": "battery state of charge"}),
-            "h2_mass": ("time", h2, {"units": "g", "long_name": "hydrogen consumed "
-                                     "(cumulative)"}),
+            # kg, as a simulation's h2_mass (issue #29: one unit in both files)
+            "h2_mass": ("time", h2 * 1e-3, {"units": "kg", "long_name": "hydrogen consumed "
+                                            "(cumulative)"}),
             "speed": ("time", prob.speed, {"units": "m/s", "long_name": "drive schedule "
                                            "speed"}),
             "p_fc": per_step(pfc, "W", "optimal stack electrical power"),
@@ -396,17 +399,21 @@ def _dataset(prob, res, soc, u, cost, p, i_fc, fc_bus, soc0, target, kappa):
             "step_time_bounds": (("step", "nv"), bounds, {"units": "s"}),
         },
         coords={
-            "time": ("time", prob.t, {"units": "s", "long_name": "time", "axis": "T"}),
+            "time": ("time", prob.t, {"units": "s", "long_name": "time", "axis": "T",
+                                      "standard_name": "time"}),
             "step_time": ("step", tmid, {"units": "s", "long_name": "middle of the step",
                                          "bounds": "step_time_bounds"}),
         },
     )
     h2_g = float(h2[-1])
     dist_km = prob.distance / 1e3
+    now = utc_now()
     ds.attrs.update({
         "Conventions": "CF-1.8",
         "title": f"dynamic-programming optimum of the hydrogen consumption on "
                  f"{prob.cycle.name}",
+        "date_created": now,
+        "history": f"{now} dynamic programming by fchv-dae {__version__}",
         "h2_consumed_g": h2_g,
         "distance_km": dist_km,
         "h2_g_per_100km": h2_g / dist_km * 100 if dist_km > 1e-6 else float("nan"),
@@ -487,7 +494,7 @@ def simulate_optimum(dp, params: dict | None = None, cycle=None):
 
         ops = [c for c in fd.vehicles.get(dp.attrs["vehicle"]).walk()
                if isinstance(c, OperatingLimits)][0]
-        vals = json.loads(dp.attrs["parameter_values"])
+        vals = json.loads(dp.attrs.get("parameters") or dp.attrs["parameter_values"])
         p_keep = 2.0 * float(vals[f"{ops.path}.p_start"])
         p = np.where(dp["fc_on"].values > 0.5, np.maximum(p, p_keep), 0.0)
     t0, t1 = float(dp.time.values[0]), float(dp.time.values[-1])

@@ -1,15 +1,14 @@
 import numpy as np
 import xarray as xr
 
-from fchv_dae.core import save_netcdf, simulate
+from fchv_dae.core import load_netcdf, save_netcdf, simulate
 
 
 def test_netcdf_round_trip_is_exact(hyst, tmp_path):
     res = simulate(hyst, np.linspace(0, 0.6, 61))
     path = tmp_path / "h.nc"
     save_netcdf(res, path)
-    back = xr.open_dataset(path)
-    back.load()
+    back = load_netcdf(path)
     xr.testing.assert_identical(res, back)
     assert back.attrs["n_events"] == res.sizes["event"] > 0
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind

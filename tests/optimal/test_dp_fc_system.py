@@ -49,7 +49,7 @@ def test_the_start_cost_gives_fewer_starts_and_no_less_hydrogen(nedc):
         assert ds.attrs["soc_final"] >= (ds.attrs["soc_target"] - 1e-9
                                          - ds.attrs["soc_shortfall_max"])
         # the reported hydrogen is the stack's plus a purge per start
-        h2 = float(ds["h2_mass"].values[-1])
+        h2 = float(ds["h2_mass"].values[-1]) * 1e3  # kg
         assert h2 == pytest.approx(ds.attrs["h2_consumed_g"])
         starts = np.sum(np.diff(np.r_[0.0, ds["fc_on"].values]) > 0)
         assert starts == ds.attrs["fc_starts"]

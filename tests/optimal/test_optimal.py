@@ -54,7 +54,7 @@ def test_replay_reproduces_the_simulators_hydrogen(veh, params):
 def test_parameter_change_reaches_the_dp(veh, ece_dp):
     ds = fd.optimal(veh, "ECE15", params={"stack.n_cells": 100, "body.mass": 900}, **FAST)
     assert ds.attrs["p_fc_max_w"] == pytest.approx(ece_dp.attrs["p_fc_max_w"] * 100 / 117)
-    vals = json.loads(ds.attrs["parameter_values"])
+    vals = json.loads(ds.attrs["parameters"])
     assert vals["body.mass"] == 900 and vals["driver.m_est"] == pytest.approx(911.1111111)
     # a heavier car on the same trace needs more hydrogen
     assert ds.attrs["h2_corrected_g"] > ece_dp.attrs["h2_corrected_g"] * 1.1
@@ -68,7 +68,7 @@ def test_dp_is_charge_sustaining_and_beats_the_hcu(veh, ece_dp):
     hcu = sim["h2_consumed_g"] - a["h2_value_of_soc_g"] * (sim["soc_final"] - sim["soc_initial"])
     assert a["h2_consumed_g"] < hcu
     # the cumulative hydrogen is the sum of the stages, the SOC path starts at soc0
-    assert float(ece_dp["h2_mass"][-1]) == pytest.approx(a["h2_consumed_g"])
+    assert float(ece_dp["h2_mass"][-1]) * 1e3 == pytest.approx(a["h2_consumed_g"])  # kg
     assert float(ece_dp["soc"][0]) == pytest.approx(0.7)
     # the bus balance closes at every step: FC + battery converter = motor
     np.testing.assert_allclose(ece_dp["p_motor"] - ece_dp["p_batt_bus"],
@@ -92,7 +92,7 @@ def test_netcdf_output(veh, tmp_path):
         assert back[name].attrs["units"] and back[name].attrs["long_name"]
     assert back.attrs["Conventions"].startswith("CF")
     for key in ("h2_consumed_g", "h2_corrected_g", "soc_final", "soc_step", "p_step_w",
-                "dt_s", "parameter_values"):
+                "dt_s", "parameters"):
         assert key in back.attrs
     back.close()
 

@@ -17,7 +17,7 @@ def ece(tmp_path_factory):
     ds = fd.simulate(fd.vehicles.paper_fchv(), "ECE15")
     path = tmp_path_factory.mktemp("cf") / "ece.nc"
     save_netcdf(ds, path)
-    with xr.open_dataset(path) as back:
+    with xr.open_dataset(path, decode_times=False) as back:  # the file as it is
         back.load()
     return ds, back, path
 

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-import xarray as xr
 from matplotlib.figure import Figure
 
 import fchv_dae as fd
@@ -95,8 +94,8 @@ def test_plot_after_a_netcdf_round_trip(runs, tmp_path):
     from fchv_dae.core import save_netcdf
 
     save_netcdf(runs[0], tmp_path / "r.nc")
-    with xr.open_dataset(tmp_path / "r.nc") as back:
-        ax = _axis(fd.plot(back.load()), "mode")
+    back = fd.core.load_netcdf(tmp_path / "r.nc")
+    ax = _axis(fd.plot(back), "mode")
     assert [t.get_text() for t in ax.get_yticklabels()][0] == "Start"
     assert json.loads(back.attrs["user_parameters"]) == {}
 

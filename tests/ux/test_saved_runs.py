@@ -26,8 +26,7 @@ def saved(tmp_path_factory):
 
 
 def _load(path):
-    with xr.open_dataset(path) as ds:
-        return ds.load()
+    return fd.core.load_netcdf(path)
 
 
 def _one_error(capsys, kind="OutputError"):

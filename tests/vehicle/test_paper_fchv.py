@@ -76,9 +76,7 @@ def test_nedc_outputs_and_netcdf(nedc, tmp_path):
     np.testing.assert_allclose(nedc["batt_conv.v_high"].values, 500.0, rtol=1e-9)
     path = tmp_path / "nedc.nc"
     fd.core.save_netcdf(nedc, path)
-    back = xr.open_dataset(path)
-    back.load()
-    xr.testing.assert_identical(nedc, back)
+    xr.testing.assert_identical(nedc, fd.core.load_netcdf(path))
 
 
 def _ece(veh, **p):
