@@ -9,3 +9,10 @@ def pytest_configure(config):
     # ~/.cache (the suite then also runs every later model build through the cache)
     if "FCHV_DAE_CACHE" not in os.environ:
         os.environ["FCHV_DAE_CACHE"] = tempfile.mkdtemp(prefix="fchv-dae-cache-")
+    # the models run on CasADi's virtual machine, not compiled with gcc: the compiled
+    # integrators give the same Dataset bit for bit (tests/core/test_methods.py, which
+    # with every other test of tests/core and the compile tests runs with the compiler
+    # on: tests/core/conftest.py), and the suite's ~40 models cost 1.7-2.4 s of gcc each
+    # (951 tests on 2 cores: 4:48 with the compiler, 4:18 without, same results)
+    if "FCHV_DAE_JIT" not in os.environ:
+        os.environ["FCHV_DAE_JIT"] = "off"

@@ -1,4 +1,6 @@
 import contextlib
+import os
+import shutil
 
 import numpy as np
 import pytest
@@ -13,7 +15,19 @@ from fchv_dae.components.electrical import (
 from fchv_dae.core import System
 from fchv_dae.core.solver import codegen
 
-needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
+#: a C compiler on the PATH (codegen.compiler() itself answers None while the suite
+#: keeps the compiler off: tests/conftest.py)
+HAVE_CC = any(shutil.which(n) for n in (os.environ.get("CC"), "gcc", "cc") if n)
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler on the PATH")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _compiler_on():
+    """The backend's tests run as a user's runs do: with the C compiler when there is one
+    (module scope: before the modules' own model fixtures)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("FCHV_DAE_JIT", "on")
+        yield
 
 
 def identical(a, b):
