@@ -13,7 +13,6 @@ from fchv_dae.components.electrical import (
     Resistor,
 )
 from fchv_dae.core import System
-from fchv_dae.core.solver import codegen
 
 #: a C compiler on the PATH (codegen.compiler() itself answers None while the suite
 #: keeps the compiler off: tests/conftest.py)

@@ -6,7 +6,7 @@ import importlib
 import pytest
 
 
-@pytest.mark.parametrize("name", ["fchv_dae.log", "fchv_dae.paramdoc", "fchv_dae.cli",
+@pytest.mark.parametrize("name", ["fchv_dae.log", "fchv_dae.paramdoc", "fchv_dae.cli.output",
                                   "fchv_dae.plot"])
 def test_docstring_examples(name, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

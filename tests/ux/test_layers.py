@@ -17,7 +17,7 @@ from fchv_dae.simulation import CYCLE_ROLES
 
 ROOT = Path(fchv_dae.__file__).parent
 GENERIC = ["core", "simulation.py", "metrics.py", "plot.py", "inspect.py", "study", "cli",
-           "cli.py", "optimal", "export.py"]
+           "optimal", "export.py"]
 
 
 def _generic_files():

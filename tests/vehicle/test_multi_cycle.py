@@ -23,8 +23,8 @@ def test_repeat_joins_a_cycle_to_itself():
 
 
 def test_cycle_lists_and_repeats_are_parsed():
-    assert [c.name for c in cli._cycles("ECE15, eudc,UDDSx3")] == ["ECE15", "EUDC", "UDDSx3"]
-    assert [c.name for c in cli._cycles("ECE15")] == ["ECE15"]
+    assert [c.name for c in cli.inputs._cycles("ECE15, eudc,UDDSx3")] == ["ECE15", "EUDC", "UDDSx3"]
+    assert [c.name for c in cli.inputs._cycles("ECE15")] == ["ECE15"]
     assert cli.cycle_path("out/runs.nc", "UDDSx3") == "out/runs_UDDSx3.nc"
     assert cli.cycle_path("runs.nc", "my cycle") == "runs_my_cycle.nc"
 

@@ -1,0 +1,5 @@
+"""``python -m fchv_dae.cli``: the ``fchv`` command."""
+
+from . import run
+
+run()
