@@ -37,7 +37,7 @@ def optimal(vehicle, cycle, params: dict | None = None, progress=None, **options
 
 def replay(vehicle, cycle, controls, params: dict | None = None, **options) -> dict:
     """A given control trajectory (one value per step) through the vehicle's
-    quasi-static model (:func:`fchv_dae.vehicles.fchv_optimum.replay`)."""
+    quasi-static model (:func:`fchv_dae.vehicles.fchv_replay.replay`)."""
     return _problem(vehicle, "replay")(cycle, controls, params=params, **options)
 
 

@@ -23,8 +23,9 @@ import xarray as xr
 
 from fchv_dae.errors import StudyError, StudyInterrupted
 from fchv_dae.study import execute
+from fchv_dae.study.records import point_id
 from fchv_dae.study.spec import Study, kind_module
-from fchv_dae.study.store import COMPLETE, STATUS, UNFINISHED, Store, now, point_id
+from fchv_dae.study.store import COMPLETE, STATUS, UNFINISHED, Store, now
 
 
 class Context:

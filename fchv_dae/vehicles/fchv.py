@@ -194,15 +194,15 @@ class FCHV(System):
         return optimal(self, cycle, params=params, **options)
 
     def replay(self, cycle, p_fc, params: dict | None = None, **options) -> dict:
-        """:func:`fchv_dae.optimal.replay` for this vehicle (:mod:`.fchv_optimum`)."""
-        from .fchv_optimum import replay
+        """:func:`fchv_dae.optimal.replay` for this vehicle (:mod:`.fchv_replay`)."""
+        from .fchv_replay import replay
 
         return replay(self, cycle, p_fc, params=params, **options)
 
     @staticmethod
     def simulate_optimum(dp, params: dict | None = None, cycle=None):
         """:func:`fchv_dae.optimal.simulate_optimum` for this vehicle."""
-        from .fchv_optimum import simulate_optimum
+        from .fchv_replay import simulate_optimum
 
         return simulate_optimum(dp, params=params, cycle=cycle)
 
