@@ -14,5 +14,8 @@ def pytest_configure(config):
     # with every other test of tests/core and the compile tests runs with the compiler
     # on: tests/core/conftest.py), and the suite's ~40 models cost 1.7-2.4 s of gcc each
     # (951 tests on 2 cores: 4:48 with the compiler, 4:18 without, same results)
+    # every model of the session kept (the suite builds ~100; with the default 32 the
+    # paper vehicle's entries were removed and built again by later test modules)
+    os.environ.setdefault("FCHV_DAE_CACHE_KEEP", "1000")
     if "FCHV_DAE_JIT" not in os.environ:
         os.environ["FCHV_DAE_JIT"] = "off"

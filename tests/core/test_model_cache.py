@@ -95,12 +95,37 @@ def test_unpicklable_system_is_not_cached(cache):
 
 
 def test_old_entries_are_pruned(cache, monkeypatch):
+    monkeypatch.delenv("FCHV_DAE_CACHE_KEEP", raising=False)  # (the suite keeps all)
     monkeypatch.setattr(model_cache, "KEEP", 2)
     for r in (100.0, 200.0, 300.0):
         compile_model(rc_circuit(R=r))
     assert len(list(cache.glob("*.pkl"))) == 2
     _no_flatten(monkeypatch)
     compile_model(rc_circuit(R=300.0))  # the newest is kept
+
+
+def test_the_least_recently_used_entry_goes_first(cache, monkeypatch):
+    # a model loaded by every run stayed the oldest written and was removed first
+    import os
+    import time
+
+    monkeypatch.delenv("FCHV_DAE_CACHE_KEEP", raising=False)
+    monkeypatch.setattr(model_cache, "KEEP", 2)
+    a, b = rc_circuit(R=100.0), rc_circuit(R=200.0)
+    compile_model(a)
+    compile_model(b)
+    old = time.time() - 60  # both written a minute ago, a before b
+    for k, s in enumerate((a, b)):
+        path = cache / f"{model_cache.model_key(s, SolverOptions())}.pkl"
+        os.utime(path, (old + k, old + k))
+    compile_model(rc_circuit(R=100.0))  # loaded now: used last
+    compile_model(rc_circuit(R=300.0))  # a third entry: one of the first two goes
+    _no_flatten(monkeypatch)
+    compile_model(rc_circuit(R=100.0))  # still there (b was removed)
+    monkeypatch.setenv("FCHV_DAE_CACHE_KEEP", "5")
+    assert model_cache.keep() == 5
+    monkeypatch.setenv("FCHV_DAE_CACHE_KEEP", "many")
+    assert model_cache.keep() == model_cache.KEEP  # not a number: the default
 
 
 def _cell_module(name, code, filename=None):

@@ -26,7 +26,8 @@ set ``FCHV_DAE_CACHE=off`` for such a model. Entries are pickles
 integrator and Newton plugins rebuilt on load) written atomically; an entry that cannot be
 read is ignored and rewritten. The folder is ``$FCHV_DAE_CACHE`` if set (``off``
 or an empty value disables the cache), else ``$XDG_CACHE_HOME/fchv_dae``
-(``~/.cache/fchv_dae``); it keeps the :data:`KEEP` most recently written entries
+(``~/.cache/fchv_dae``); it keeps the :data:`KEEP` (``$FCHV_DAE_CACHE_KEEP``) most
+recently used entries
 (~0.7 MB each for the paper vehicle) with their compiled integrators
 (``<key>-dae<k>-<sha256>.so``, ~0.1 MB each: :mod:`fchv_dae.core.solver.codegen`). Delete the folder
 to clear it.
@@ -34,9 +35,11 @@ to clear it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import inspect
 import io
+import os
 import pickle
 import sys
 from pathlib import Path
@@ -139,7 +142,21 @@ def load(key: str):
             model = pickle.loads(data)
     except Exception:  # noqa: BLE001 - missing, partial or stale entry: compile again
         return None
-    return model if isinstance(model, CompiledModel) else None
+    if not isinstance(model, CompiledModel):
+        return None
+    with contextlib.suppress(OSError):  # used now: the last to be removed (see store)
+        os.utime(path)
+    return model
+
+
+def keep() -> int:
+    """Entries the folder keeps: ``$FCHV_DAE_CACHE_KEEP`` if set (a whole number >= 1),
+    else :data:`KEEP`."""
+    text = os.environ.get("FCHV_DAE_CACHE_KEEP", "").strip()
+    try:
+        return max(1, int(text)) if text else KEEP
+    except ValueError:
+        return KEEP
 
 
 def store(key: str, model) -> None:
@@ -153,8 +170,10 @@ def store(key: str, model) -> None:
             data = pickle.dumps(model, protocol=4)
         folder.mkdir(parents=True, exist_ok=True)
         atomic_write(folder / f"{key}.pkl", lambda tmp: Path(tmp).write_bytes(data))
+        # the least recently used go first (load touches an entry): a model every run
+        # loads stayed the oldest written and was the first removed
         entries = sorted(folder.glob("*.pkl"), key=lambda f: f.stat().st_mtime)
-        for old in entries[:-KEEP]:
+        for old in entries[:-keep()]:
             old.unlink(missing_ok=True)
             for lib in folder.glob(f"{old.stem}-*.so"):  # its compiled integrators
                 lib.unlink(missing_ok=True)
