@@ -45,6 +45,22 @@ def summary_text(ds: xr.Dataset) -> str:
     """The study in a few lines: runs by status, baseline, optimum, rounds."""
     study = Study.from_text(ds.attrs["study_toml"], "archive study_toml")
     unit = metric_units(study.objective.metrics[0])
+    pts = _points(ds)
+    base = _measure(study, pts.get("default"))
+    lines = _runs_lines(ds, study)
+    if base is not None:
+        lines.append(f"baseline (defaults): {study.sense} {study.objective_text} = "
+                     f"{base[0]:.6g} {unit}")
+    if ds.attrs.get("optimum") is not None:
+        lines += _optimum_lines(ds, study, pts, base, unit)
+    if "confirmed" in ds:
+        lines += _rounds_lines(ds)
+    return "\n".join(lines)
+
+
+def _runs_lines(ds: xr.Dataset, study: Study) -> list[str]:
+    """The study's heading, its status when unfinished, the runs by status and the
+    first failed or invalid ones."""
     st = [str(s) for s in ds["status"].values]
     lines = [f"study {study.name} (kind {study.kind}): vehicle {study.vehicle}"
              + (f", controller {study.controller}" if study.controller else "")
@@ -60,34 +76,38 @@ def summary_text(ds: xr.Dataset) -> str:
     if len(bad) > SHOWN_NOT_OK:
         lines.append(f"  ... and {len(bad) - SHOWN_NOT_OK} more failed or invalid runs "
                      f"(the archive's status and message variables list them all)")
-    pts = _points(ds)
-    base = _measure(study, pts.get("default"))
-    if base is not None:
-        lines.append(f"baseline (defaults): {study.sense} {study.objective_text} = "
-                     f"{base[0]:.6g} {unit}")
-    opt = ds.attrs.get("optimum")
-    if opt is not None:
-        values = [float(v) for v in opt.split(",")]
-        lines.append("optimum: " + ", ".join(
-            f"{v.path} = {x:.5g} {ds[v.path].attrs.get('units', '1')}".removesuffix(" 1")
-            for v, x in zip(study.variables, values, strict=True)))
-        got = _measure(study, pts.get(opt))
-        if got is not None:
-            rel = f" ({100 * (got[0] / base[0] - 1):+.2f} % vs baseline)" if base else ""
-            lines.append(f"  simulated {study.objective_text} = {got[0]:.6g} {unit}{rel}")
-            for (name, _), row in zip(study.constraints, got[1], strict=True):
-                lines.append(f"  constraint {name}: margin " + ", ".join(
-                    f"{c} {m:+.4g}" for c, m in zip(study.cycles, row, strict=True))
-                    + (" (holds)" if row.min() >= -1e-9 else " (VIOLATED)"))
-    if "confirmed" in ds:
-        lines.append("round  predicted  simulated" + ("  R^2 / pred. R^2 (objective)"
-                                                       if "fit_r2" in ds else ""))
-        for r in range(ds.sizes["rounds"]):
-            pred = float(ds["predicted"][r]) if "predicted" in ds else np.nan
-            fit = (f"  {float(ds['fit_r2'][r, 0]):.3f} / {float(ds['fit_r2_pred'][r, 0]):.3f}"
-                   if "fit_r2" in ds else "")
-            lines.append(f"{r:>5}  {pred:>9.5g}  {float(ds['confirmed'][r]):>9.5g}{fit}")
-    return "\n".join(lines)
+    return lines
+
+
+def _optimum_lines(ds: xr.Dataset, study: Study, pts, base, unit) -> list[str]:
+    """The optimum's design values, its simulated objective and constraint margins."""
+    opt = ds.attrs["optimum"]
+    values = [float(v) for v in opt.split(",")]
+    lines = ["optimum: " + ", ".join(
+        f"{v.path} = {x:.5g} {ds[v.path].attrs.get('units', '1')}".removesuffix(" 1")
+        for v, x in zip(study.variables, values, strict=True))]
+    got = _measure(study, pts.get(opt))
+    if got is None:
+        return lines
+    rel = f" ({100 * (got[0] / base[0] - 1):+.2f} % vs baseline)" if base else ""
+    lines.append(f"  simulated {study.objective_text} = {got[0]:.6g} {unit}{rel}")
+    for (name, _), row in zip(study.constraints, got[1], strict=True):
+        lines.append(f"  constraint {name}: margin " + ", ".join(
+            f"{c} {m:+.4g}" for c, m in zip(study.cycles, row, strict=True))
+            + (" (holds)" if row.min() >= -1e-9 else " (VIOLATED)"))
+    return lines
+
+
+def _rounds_lines(ds: xr.Dataset) -> list[str]:
+    """One line per round: predicted and simulated objective, the fit's R^2."""
+    lines = ["round  predicted  simulated" + ("  R^2 / pred. R^2 (objective)"
+                                             if "fit_r2" in ds else "")]
+    for r in range(ds.sizes["rounds"]):
+        pred = float(ds["predicted"][r]) if "predicted" in ds else np.nan
+        fit = (f"  {float(ds['fit_r2'][r, 0]):.3f} / {float(ds['fit_r2_pred'][r, 0]):.3f}"
+               if "fit_r2" in ds else "")
+        lines.append(f"{r:>5}  {pred:>9.5g}  {float(ds['confirmed'][r]):>9.5g}{fit}")
+    return lines
 
 
 def varying_responses(ds: xr.Dataset, study: Study) -> list[str]:

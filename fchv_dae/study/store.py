@@ -347,28 +347,45 @@ class Store:
             self.path.unlink(missing_ok=True)
             shutil.rmtree(self.parts, ignore_errors=True)
         if self.path.exists():
-            old = load(self.path)
-            if old.attrs.get("study_toml") != self.study_toml:
-                raise StudyError(f"{self.path}: holds a different study definition; run with "
-                                 f"--restart to discard it, or choose another --out")
-            for p in self.var_attrs:
-                if p not in old or old[p].attrs.get("design_variable") != 1 \
-                        or old[p].dims != ("eval",):
-                    raise StudyError(f"{self.path}: has no column of the design variable "
-                                     f"{p!r}; it was edited: restore it, or run with "
-                                     f"--restart to start over")
-            for r in records_of(old):
-                try:
-                    r = check_record(r, self.study)
-                except ValueError as exc:
-                    raise StudyError(f"{self.path}: the run {r.get('key')!r}: {exc}; the "
-                                     f"archive was edited: restore it, or run with --restart "
-                                     f"to start over") from None
-                self.records[r["key"]] = r
-            self.results = {k: old[k] for k in old.data_vars if "eval" not in old[k].dims}
-            self.attrs = {k: v for k, v in old.attrs.items()
-                          if k not in (MARK, "Conventions", CHECKSUM)}
-            self.dirty = old.attrs.get(MARK) != FORMAT  # an older format: rewritten
+            self._read_archive()
+        self._read_parts(retry_failed)
+        for r in self.records.values():  # the status from the metrics and [validity]
+            if r["status"] in ("ok", "invalid"):
+                status, msg = self.study.judge(r["metrics"])
+                if status != r["status"]:
+                    r["status"], r["message"], self.dirty = status, msg, True
+        if retry_failed:
+            self.records = {k: r for k, r in self.records.items() if r["status"] != "failed"}
+            self.dirty = True
+
+    def _read_archive(self) -> None:
+        """The records, results and attributes of the archive, checked against the study."""
+        old = load(self.path)
+        if old.attrs.get("study_toml") != self.study_toml:
+            raise StudyError(f"{self.path}: holds a different study definition; run with "
+                             f"--restart to discard it, or choose another --out")
+        for p in self.var_attrs:
+            if p not in old or old[p].attrs.get("design_variable") != 1 \
+                    or old[p].dims != ("eval",):
+                raise StudyError(f"{self.path}: has no column of the design variable "
+                                 f"{p!r}; it was edited: restore it, or run with "
+                                 f"--restart to start over")
+        for r in records_of(old):
+            try:
+                r = check_record(r, self.study)
+            except ValueError as exc:
+                raise StudyError(f"{self.path}: the run {r.get('key')!r}: {exc}; the "
+                                 f"archive was edited: restore it, or run with --restart "
+                                 f"to start over") from None
+            self.records[r["key"]] = r
+        self.results = {k: old[k] for k in old.data_vars if "eval" not in old[k].dims}
+        self.attrs = {k: v for k, v in old.attrs.items()
+                      if k not in (MARK, "Conventions", CHECKSUM)}
+        self.dirty = old.attrs.get(MARK) != FORMAT  # an older format: rewritten
+
+    def _read_parts(self, retry_failed: bool) -> None:
+        """The finished evaluations not yet merged (one part file each), checked; a
+        damaged part is an error, or with ``retry_failed`` deleted to run again."""
         parts = [*self.parts.glob("*.json"), *self.parts.glob("*.nc")]  # (.nc: older)
         for part in sorted(p for p in parts if not p.name.startswith(".")):
             try:
@@ -379,21 +396,13 @@ class Store:
                                      f"run with --retry-failed to run its evaluation again, "
                                      f"or delete it") from None
                 warnings.warn(f"{part}: {exc}; refused and deleted, its evaluation runs "
-                              f"again", StudyWarning, stacklevel=2)
+                              f"again", StudyWarning, stacklevel=3)
                 part.unlink()
                 continue
             for r in recs:
                 if r["key"] not in self.records:
                     self.records[r["key"]] = r
                     self.dirty = True
-        for r in self.records.values():  # the status from the metrics and [validity]
-            if r["status"] in ("ok", "invalid"):
-                status, msg = self.study.judge(r["metrics"])
-                if status != r["status"]:
-                    r["status"], r["message"], self.dirty = status, msg, True
-        if retry_failed:
-            self.records = {k: r for k, r in self.records.items() if r["status"] != "failed"}
-            self.dirty = True
 
     def __enter__(self) -> Store:
         return self
