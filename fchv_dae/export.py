@@ -53,7 +53,6 @@ def table(ds):
     import pandas as pd
 
     from .errors import ParameterError
-    from .plot import mode_names
 
     if not hasattr(ds, "data_vars") or "time" not in getattr(ds, "coords", {}):
         raise ParameterError(f"export: a {type(ds).__name__} is not a simulation result "
@@ -67,38 +66,50 @@ def table(ds):
         da = ds[name]
         if name in bounds or (da.ndim == 1 and da.dims[0] != "time" and name in ds.coords):
             continue  # a coordinate of another time axis, or its bounds: the rows say it
-        if da.ndim != 1:
-            left_out.append((name, da.dims))
-            continue
-        dim = da.dims[0]
-        if dim not in placed:
-            placed[dim] = _rows(ds, dim, time)
-        rows = placed[dim]
+        rows = None
+        if da.ndim == 1:
+            if da.dims[0] not in placed:
+                placed[da.dims[0]] = _rows(ds, da.dims[0], time)
+            rows = placed[da.dims[0]]
         if rows is None:
             left_out.append((name, da.dims))
             continue
-        values = np.asarray(da.values)
-        if dim == "time":
-            col = values
-        else:
-            col = np.full(time.size, np.nan if values.dtype.kind in "fiub" else None,
-                          dtype=float if values.dtype.kind in "fiub" else object)
-            col[rows] = values
-        columns[_header(name, da)] = col
-        names = mode_names(da)
-        if names and f"{name}_name" not in ds.variables:
-            columns[f"{name}_name"] = [names.get(int(v), "") if v == v else ""
-                                       for v in np.asarray(col, dtype=float)]
+        columns.update(_columns(ds, name, da, rows, time.size))
     if left_out:
-        from .errors import FchvWarning
-
-        by_dims: dict[str, list[str]] = {}
-        for name, dims in left_out:
-            by_dims.setdefault(", ".join(dims) or "no dimension", []).append(name)
-        text = "; ".join(f"over {d}: {', '.join(n)}" for d, n in by_dims.items())
-        warnings.warn(f"export: {len(left_out)} variable(s) not over time left out of the "
-                      f"table ({text})", FchvWarning, stacklevel=2)
+        _warn_left_out(left_out)
     return pd.DataFrame(columns)
+
+
+def _columns(ds, name, da, rows, n) -> dict:
+    """The column of ``da`` on the table's ``n`` rows (``rows``: where its values go),
+    and its names column when it has CF flag meanings (the modes)."""
+    from .plot import mode_names
+
+    values = np.asarray(da.values)
+    if da.dims[0] == "time":
+        col = values
+    else:
+        numeric = values.dtype.kind in "fiub"
+        col = np.full(n, np.nan if numeric else None, dtype=float if numeric else object)
+        col[rows] = values
+    out = {_header(name, da): col}
+    names = mode_names(da)
+    if names and f"{name}_name" not in ds.variables:
+        out[f"{name}_name"] = [names.get(int(v), "") if v == v else ""
+                               for v in np.asarray(col, dtype=float)]
+    return out
+
+
+def _warn_left_out(left_out) -> None:
+    """One warning naming the variables not over time, grouped by their dimensions."""
+    from .errors import FchvWarning
+
+    by_dims: dict[str, list[str]] = {}
+    for name, dims in left_out:
+        by_dims.setdefault(", ".join(dims) or "no dimension", []).append(name)
+    text = "; ".join(f"over {d}: {', '.join(n)}" for d, n in by_dims.items())
+    warnings.warn(f"export: {len(left_out)} variable(s) not over time left out of the "
+                  f"table ({text})", FchvWarning, stacklevel=3)
 
 
 def format_of(path, fmt: str | None = None) -> str:
