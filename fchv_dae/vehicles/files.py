@@ -135,6 +135,45 @@ def _declaration(vehicle, path: str):
     return comp, leaf, comp.declarations()[leaf]
 
 
+def _row_of(veh, rows: dict, p: str, field: str, base: str) -> dict:
+    """The parameter table's row of ``p``, or a one-line error: a parameter of another
+    controller, a misspelt one (the close names), a derived one."""
+    row = rows.get(p)
+    hint = getattr(veh, "path_hint", lambda _: None)(p) if row is None else None
+    if hint:  # (a parameter of another controller)
+        raise ParameterError(f"{field}: {hint}")
+    if row is None:
+        close = difflib.get_close_matches(p, list(rows), n=2, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else \
+            "; see fchv params"
+        raise ParameterError(f"{field}: not a parameter of {base}{hint}")
+    if row["derived"]:
+        raise ParameterError(f"{field}: derived ({p} = {row['derived']}), "
+                             "set its sources instead")
+    return row
+
+
+def _checked_value(value, row: dict, decl, field: str) -> float:
+    """``value`` (a number or a quantity with a unit) in the parameter's unit, checked:
+    finite, whole where the parameter is an integer, inside its bounds."""
+    v = to_unit(value, row["unit"], field)
+    try:
+        v = float(v)
+    except (TypeError, ValueError):  # (to_unit returns numbers only)
+        raise ParameterError(f"{field}: {value!r} is not a number") from None
+    if v != v or v in (float("inf"), float("-inf")):
+        raise ParameterError(f"{field}: {value!r} is not finite")
+    if getattr(decl, "integer", False) and v != round(v):
+        raise ParameterError(f"{field} = {value!r} must be a whole number "
+                             f"({row['description']})")
+    lo, hi = row["bounds"]
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ParameterError(f"{field} = {value!r} is outside its bounds "
+                             f"[{lo if lo is not None else '-inf'}, "
+                             f"{hi if hi is not None else 'inf'}] {row['unit']}")
+    return v
+
+
 def load(path: str | Path, registry: dict, get, **options):
     """The vehicle a TOML file declares (module docstring), its base built from
     ``registry`` (name -> (builder, ...); ``get``: the registry's lookup, for its
@@ -150,37 +189,10 @@ def load(path: str | Path, registry: dict, get, **options):
     rows = {r["path"]: r for r in parameter_table(veh)}
     for given, value in spec.parameters.items():
         p = resolve(given) if resolve is not None else given
-        field = f'parameters."{given}"'
-        row = rows.get(p)
-        hint = getattr(veh, "path_hint", lambda _: None)(p) if row is None else None
-        if hint:  # (a parameter of another controller)
-            raise ParameterError(f"{where}: {field}: {hint}")
-        if row is None:
-            close = difflib.get_close_matches(p, list(rows), n=2, cutoff=0.6)
-            hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else \
-                "; see fchv params"
-            raise ParameterError(f"{where}: {field}: not a parameter of "
-                                 f"{spec.vehicle.base}{hint}")
-        if row["derived"]:
-            raise ParameterError(f"{where}: {field}: derived ({p} = {row['derived']}), "
-                                 "set its sources instead")
+        field = f'{where}: parameters."{given}"'
+        row = _row_of(veh, rows, p, field, spec.vehicle.base)
         comp, leaf, decl = _declaration(veh, p)
-        v = to_unit(value, row["unit"], f"{where}: {field}")
-        try:
-            v = float(v)
-        except (TypeError, ValueError):  # (to_unit returns numbers only)
-            raise ParameterError(f"{where}: {field}: {value!r} is not a number") from None
-        if v != v or v in (float("inf"), float("-inf")):
-            raise ParameterError(f"{where}: {field}: {value!r} is not finite")
-        if getattr(decl, "integer", False) and v != round(v):
-            raise ParameterError(f"{where}: {field} = {value!r} must be a whole number "
-                                 f"({row['description']})")
-        lo, hi = row["bounds"]
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise ParameterError(f"{where}: {field} = {value!r} is outside its bounds "
-                                 f"[{lo if lo is not None else '-inf'}, "
-                                 f"{hi if hi is not None else 'inf'}] {row['unit']}")
-        comp.set_value(leaf, v)
+        comp.set_value(leaf, _checked_value(value, row, decl, field))
     from ..core.component import check_assertions
 
     try:
