@@ -28,6 +28,23 @@ def path_latex(name: str) -> str:
     return "".join(r"\mathrm{" + c.replace("_", r"\_") + "}." for c in comp) + leaf_tex
 
 
+def _problem_lines(st) -> list[str]:
+    """A broken model's diagnosis: the problem, the offending equations, the unknowns
+    involved and the diagnosis's hints (its equations not repeated)."""
+    lines = ["PROBLEM: " + st.problem.splitlines()[0]]
+    if st.problem_equations:
+        lines.append("offending equations:")
+        lines += [f"  {e}" for e in st.problem_equations]
+    if st.problem_variables:
+        lines.append("unknowns involved: " + ", ".join(st.problem_variables))
+    rest = st.problem.splitlines()[1:]
+    hint = [r for r in rest if r.strip() and r.strip() not in
+            {e.strip() for e in st.problem_equations}]
+    while hint and hint[-1].rstrip().endswith(":"):  # a header whose list was shown
+        hint.pop()
+    return lines + hint
+
+
 class Report:
     """Inspection report of a flattened model (text, LaTeX, Markdown)."""
 
@@ -142,18 +159,7 @@ class Report:
         if unknown:
             lines.append("unit not declared (dimension not checked): " + ", ".join(unknown))
         if st.problem:
-            lines.append("PROBLEM: " + st.problem.splitlines()[0])
-            if st.problem_equations:
-                lines.append("offending equations:")
-                lines += [f"  {e}" for e in st.problem_equations]
-            if st.problem_variables:
-                lines.append("unknowns involved: " + ", ".join(st.problem_variables))
-            rest = st.problem.splitlines()[1:]
-            hint = [r for r in rest if r.strip() and r.strip() not in
-                    {e.strip() for e in st.problem_equations}]
-            while hint and hint[-1].rstrip().endswith(":"):  # a header whose list was shown
-                hint.pop()
-            lines += hint
+            lines += _problem_lines(st)
         if detail and st.blocks:
             lines += ["", "BLT order (block: unknowns <- equations):"]
             for k, b in enumerate(self.blocks()):

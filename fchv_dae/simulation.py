@@ -321,16 +321,7 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     shown = getattr(vehicle, "presentation", None) or GENERIC
     keep = resolve_variables(model, variables, shown, vehicle)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
-    # in floats (a cycle time of 1e308 s made an integer too large for a float)
-    n_out = float(np.floor((t1 - t0) / output_step + 1e-9)) + 2.0
-    size = n_out * bytes_per_sample(model, keep)
-    if max_output_bytes is not None and size > max_output_bytes:
-        about = f"about {size / 1e6:.4g} MB" if np.isfinite(size) else "more than 1e308 bytes"
-        raise OutputError(f"output_step = {output_step:g} s gives {n_out:.10g} output times over "
-                          f"the {t1 - t0:g} s cycle, {about} of results, "
-                          f"above the limit of {max_output_bytes / 1e6:.4g} MB; use a larger "
-                          "step, keep fewer variables, or raise the limit (max_output_bytes, "
-                          "CLI --max-output-mb)")
+    _check_output_size(model, keep, t1 - t0, output_step, max_output_bytes)
     run_warnings = [(RuleWarning, text) for text in check_advisories(vehicle, pv)]
     for _, text in run_warnings:
         warnings.warn(text, RuleWarning, stacklevel=2)
@@ -374,12 +365,33 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     for cls, msg in run_warnings:
         if cls not in (CycleWarning, RuleWarning):  # warned before the run
             warnings.warn(msg, cls, stacklevel=2)
+    _add_provenance(ds, vehicle, cycle, p, tuned)
+    return ds
+
+
+def _check_output_size(model, keep, duration, output_step, max_output_bytes) -> None:
+    """OutputError, before the run, when its Dataset would exceed ``max_output_bytes``."""
+    # in floats (a cycle time of 1e308 s made an integer too large for a float)
+    n_out = float(np.floor(duration / output_step + 1e-9)) + 2.0
+    size = n_out * bytes_per_sample(model, keep)
+    if max_output_bytes is not None and size > max_output_bytes:
+        about = f"about {size / 1e6:.4g} MB" if np.isfinite(size) else "more than 1e308 bytes"
+        raise OutputError(f"output_step = {output_step:g} s gives {n_out:.10g} output times over "
+                          f"the {duration:g} s cycle, {about} of results, "
+                          f"above the limit of {max_output_bytes / 1e6:.4g} MB; use a larger "
+                          "step, keep fewer variables, or raise the limit (max_output_bytes, "
+                          "CLI --max-output-mb)")
+
+
+def _add_provenance(ds, vehicle, cycle, user: dict, tuned: dict) -> None:
+    """The run's cycle, vehicle, version, the user's and the tuned parameter values and
+    what the vehicle says of itself, as attributes of ``ds``."""
     ds.attrs.update({
         "cycle": cycle.name,
         "cycle_source": cycle.source,
         "vehicle": getattr(vehicle, "_name", "vehicle"),
         "fchv_dae_version": __version__,
-        "user_parameters": json.dumps(p, sort_keys=True),
+        "user_parameters": json.dumps(user, sort_keys=True),
     })
     if tuned:
         ds.attrs["tuned_parameters"] = json.dumps(tuned, sort_keys=True)
@@ -387,4 +399,3 @@ def simulate(vehicle, cycle, params: dict | None = None, output_step: float = 1.
     if describe is not None:
         ds.attrs.update(describe())
     ds.attrs.update(getattr(vehicle, "vehicle_origin", {}))  # a vehicle file's base, path
-    return ds
