@@ -146,6 +146,51 @@ def bytes_per_sample(model, variables=None) -> int:
     return 8 * n_float + 4 * n_int + 8
 
 
+def _discrete_variables(model, D, keep) -> dict:
+    """The discrete variables as integers, with CF flags where they have labels."""
+    data = {}
+    for k, name in enumerate(model.d_names):
+        if keep is not None and name not in keep:
+            continue
+        info = model.info[name]
+        a = {"units": "1", "long_name": info.description or name, "kind": "discrete",
+             **_meaning(info)}
+        if info.labels:
+            keys = sorted(info.labels)
+            a["flag_values"] = np.array(keys, dtype=np.int32)
+            a["flag_meanings"] = " ".join(str(info.labels[k2]).replace(" ", "_") for k2 in keys)
+        data[name] = xr.Variable("time", np.round(D[k]).astype(np.int32), a)
+    return data
+
+
+def _input_variables(model, U, keep) -> dict:
+    """The time-table inputs at the output times."""
+    data = {}
+    for k, name in enumerate(model.u_names):
+        if keep is not None and name not in keep:
+            continue
+        info = model.info[name]
+        data[name] = xr.Variable("time", U[k].copy(), {"units": _cf_units(info.unit),
+                                                       "long_name": info.description or name,
+                                                       "kind": "input", **_meaning(info)})
+    return data
+
+
+def _event_variables(log) -> dict:
+    """The event log over the ``event`` dimension."""
+    events = {"event_time": ([e["time"] for e in log], float, {"units": "s",
+                                                                "long_name": "event time"}),
+              "event_guard": ([e["guard"] for e in log], object,
+                              {"long_name": "guard (zero-crossing) that fired"}),
+              "event_from": ([e["from"] for e in log], object,
+                             {"long_name": "mode before the event"}),
+              "event_to": ([e["to"] for e in log], object, {"long_name": "mode after the event"}),
+              "event_changes": ([e["changes"] for e in log], object,
+                                {"long_name": "discrete variables changed (name:old->new)"})}
+    return {name: xr.Variable("event", np.array(values, dtype=dtype), a)
+            for name, (values, dtype, a) in events.items()}
+
+
 def make_dataset(model, times, rec, p, log, options, attrs, variables=None,
                  arrange=None) -> xr.Dataset:
     """Assemble the Dataset of a simulation (used by the CasADi backend).
@@ -186,36 +231,9 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None,
         data[name] = xr.Variable("time", out[k], {
             "units": units_of.get(name, _cf_units(info.unit)),
             "long_name": info.description or name, "kind": info.kind, **_meaning(info)})
-    for k, name in enumerate(model.d_names):
-        if keep is not None and name not in keep:
-            continue
-        info = info_of[name]
-        a = {"units": "1", "long_name": info.description or name, "kind": "discrete",
-             **_meaning(info)}
-        if info.labels:
-            keys = sorted(info.labels)
-            a["flag_values"] = np.array(keys, dtype=np.int32)
-            a["flag_meanings"] = " ".join(str(info.labels[k2]).replace(" ", "_") for k2 in keys)
-        data[name] = xr.Variable("time", np.round(D[k]).astype(np.int32), a)
-    for k, name in enumerate(model.u_names):
-        if keep is not None and name not in keep:
-            continue
-        info = info_of[name]
-        data[name] = xr.Variable("time", U[k].copy(), {"units": _cf_units(info.unit),
-                                                       "long_name": info.description or name,
-                                                       "kind": "input", **_meaning(info)})
-    ne = len(log)
-    events = {"event_time": ([e["time"] for e in log], float, {"units": "s",
-                                                                "long_name": "event time"}),
-              "event_guard": ([e["guard"] for e in log], object,
-                              {"long_name": "guard (zero-crossing) that fired"}),
-              "event_from": ([e["from"] for e in log], object,
-                             {"long_name": "mode before the event"}),
-              "event_to": ([e["to"] for e in log], object, {"long_name": "mode after the event"}),
-              "event_changes": ([e["changes"] for e in log], object,
-                                {"long_name": "discrete variables changed (name:old->new)"})}
-    for name, (values, dtype, a) in events.items():
-        data[name] = xr.Variable("event", np.array(values, dtype=dtype), a)
+    data.update(_discrete_variables(model, D, keep))
+    data.update(_input_variables(model, U, keep))
+    data.update(_event_variables(log))
     if arrange is not None:
         data = arrange(data)
     ds = xr.Dataset(data, coords=coords)
@@ -231,7 +249,7 @@ def make_dataset(model, times, rec, p, log, options, attrs, variables=None,
         "solver_options": options.to_json(),
         "casadi_version": _casadi_version(),
         "parameters": json.dumps(_all_parameters(model, p), sort_keys=True),
-        "n_events": ne,
+        "n_events": len(log),
         "n_states": len(model.x_names),
         # every algebraic unknown of the flattened DAE (after alias elimination);
         # most are computed explicitly, the rest IDAS solves for
