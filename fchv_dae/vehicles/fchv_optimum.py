@@ -150,26 +150,9 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
     target = soc0 if soc_final is None else float(soc_final)
     if not math.isfinite(target):
         raise GridError(f"soc_final = {soc_final} must be a finite fraction")
-    phys = (float(values[f"{qs.battery.path}.soc_min"]), 1.0)
-    if soc_bounds is not None:
-        lo, hi = (float(b) for b in soc_bounds)
-        if lo < phys[0] or hi > phys[1]:
-            raise GridError(f"soc_bounds = ({lo}, {hi}) must lie inside the battery's range "
-                            f"[{phys[0]}, {phys[1]}] (battery.soc_min to a full battery)")
-    else:
-        limit = getattr(vehicle, "soc_charge_limit", None)
-        top = min(phys[1], float(limit(values))) if limit is not None else phys[1]
-        lo, hi = phys[0], max(top, soc0, target)
+    lo, hi = _grid_range(vehicle, values, qs, soc0, target, soc_bounds)
     _soc_grid(soc0, target, float(soc_step), lo, hi)  # argument checks
-    if qs.fc_system is None:
-        if wear_weight != 0.0 or start_cost is not True or min_on_off:
-            raise GridError(f"wear_weight, start_cost and min_on_off are options of a "
-                            f"vehicle with the "
-                            f"fuel-cell system; {getattr(vehicle, '_name', 'this vehicle')} "
-                            "has none")
-        ctl = _Plain(prob, *_controls(qs, float(p_step)))
-    else:
-        ctl = OnOff(prob, qs.fc_system, float(p_step), wear_weight, start_cost, min_on_off)
+    ctl = _controller(vehicle, qs, prob, p_step, wear_weight, start_cost, min_on_off)
     p, i_fc, fc_bus = ctl.p, ctl.i_fc, ctl.fc_bus
     trans = ctl.trans
 
@@ -214,51 +197,15 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
             # the coarse controls (every 4th power) cannot follow a cycle at the
             # powertrain's limit: the fine pass then takes the battery's whole range
             span = (lo, hi)
-    solved = set()  # the grids solved: a window that cannot widen further ends the loop
-    found = None
-    while True:
-        wlo, whi = (lo, hi) if soc_bounds is not None else (
-            max(lo, span[0] - width), min(hi, span[1] + width))
-        grid = _soc_grid(soc0, target, float(soc_step), wlo, whi)
-        if (grid.size, float(grid[0])) in solved:
-            break  # the window cannot widen further: the optimum is at a limit
-        solved.add((grid.size, float(grid[0])))
-        prob.battery_grid(grid, grid[-1])  # the window caps the charge (friction brakes)
-        res = ctl.solve(grid, terminal, progress=progress)
-        try:
-            found = (grid, res, *ctl.roll(res, soc0))
-        except ValueError:
-            found = None
-            if soc_bounds is None:
-                width = max(whi - wlo, hi - lo)  # no path in the window: the whole range
-                continue
-            break
-        soc = found[2]
-        edge = 2 * soc_step
-        # an edge within half a step of a limit is that limit (the grid is built in whole
-        # steps from the target: 0.7 + 200 x 0.0005 = 0.7999999999999999 < 0.8 kept the
-        # window widening forever once the optimum reached a charge limit of 0.8)
-        touch = ((grid[0] > lo + soc_step / 2 and soc.min() < grid[0] + edge)
-                 or (grid[-1] < hi - soc_step / 2 and soc.max() > grid[-1] - edge))
-        if soc_bounds is not None or not touch:
-            break
-        width *= 2
-    if found is None:
-        raise InfeasibleCycleError(
-            f"{cycle.name} cannot be followed from SOC {soc0:.3f} with the battery within "
-            f"its limits on the SOC grid [{grid[0]:.4f}, {grid[-1]:.4f}] (steps "
-            f"{soc_step:g}, {p[1] - p[0]:.0f} W): the cycle is at the powertrain's limit; "
-            "a finer grid (soc_step, p_step) may find a path")
+    found, width = _solve_in_window(prob, ctl, terminal, soc0, target, float(soc_step), lo,
+                                    hi, span if soc_bounds is None else None, width,
+                                    cycle, p, progress)
     grid, res, soc, u, cost = found
     t_dp = _time.perf_counter() - t_dp
     ds = _dataset(prob, res, soc, u, ctl.hydrogen(u, cost), p, i_fc, fc_bus, soc0, target,
                   kappa)
     h = grid[1] - grid[0]
-    j0 = ctl.initial_cost_to_go(res)
-    k0 = int(round((soc0 - grid[0]) / h))
-    sl = j0[max(k0 - 1, 0):k0 + 2]
-    lam = float(-(sl[-1] - sl[0]) / (h * (len(sl) - 1))) if np.all(np.isfinite(sl)) else \
-        float("nan")
+    lam = _value_of_soc(ctl, res, grid, soc0)
     ds.attrs.update({
         # to the initial SOC, as the simulator's metric (not to soc_final's target)
         "h2_corrected_g": ds.attrs["h2_consumed_g"] + lam * (soc0 - ds.attrs["soc_final"]),
@@ -279,6 +226,91 @@ def optimal(vehicle, cycle, params: dict | None = None, soc_final: float | None 
     })
     ctl.report(ds, u, cost)
     return ds
+
+
+def _grid_range(vehicle, values, qs, soc0, target, soc_bounds) -> tuple[float, float]:
+    """The SOC range of the grid: ``soc_bounds`` checked against the battery's range,
+    or the battery's lowest SOC to the strategies' charge limit (the initial and
+    final SOC always inside)."""
+    phys = (float(values[f"{qs.battery.path}.soc_min"]), 1.0)
+    if soc_bounds is not None:
+        lo, hi = (float(b) for b in soc_bounds)
+        if lo < phys[0] or hi > phys[1]:
+            raise GridError(f"soc_bounds = ({lo}, {hi}) must lie inside the battery's range "
+                            f"[{phys[0]}, {phys[1]}] (battery.soc_min to a full battery)")
+        return lo, hi
+    limit = getattr(vehicle, "soc_charge_limit", None)
+    top = min(phys[1], float(limit(values))) if limit is not None else phys[1]
+    return phys[0], max(top, soc0, target)
+
+
+def _controller(vehicle, qs, prob, p_step, wear_weight, start_cost, min_on_off):
+    """The DP's controls: the stack's power alone, or with the fuel-cell system its
+    on/off state too (:mod:`.fchv_onoff`)."""
+    if qs.fc_system is None:
+        if wear_weight != 0.0 or start_cost is not True or min_on_off:
+            raise GridError(f"wear_weight, start_cost and min_on_off are options of a "
+                            f"vehicle with the "
+                            f"fuel-cell system; {getattr(vehicle, '_name', 'this vehicle')} "
+                            "has none")
+        return _Plain(prob, *_controls(qs, float(p_step)))
+    return OnOff(prob, qs.fc_system, float(p_step), wear_weight, start_cost, min_on_off)
+
+
+def _solve_in_window(prob, ctl, terminal, soc0, target, soc_step, lo, hi, span, width,
+                     cycle, p, progress):
+    """The fine DP on the SOC window ``span`` +- ``width`` (``span`` None: the grid's
+    whole range ``lo``-``hi``), the window doubled while the optimum comes within two
+    grid steps of an edge that is not a limit; ``(found, width)``, ``found`` =
+    ``(grid, result, soc, controls, cost)``."""
+    solved = set()  # the grids solved: a window that cannot widen further ends the loop
+    found = None
+    while True:
+        wlo, whi = (lo, hi) if span is None else (
+            max(lo, span[0] - width), min(hi, span[1] + width))
+        grid = _soc_grid(soc0, target, soc_step, wlo, whi)
+        if (grid.size, float(grid[0])) in solved:
+            break  # the window cannot widen further: the optimum is at a limit
+        solved.add((grid.size, float(grid[0])))
+        prob.battery_grid(grid, grid[-1])  # the window caps the charge (friction brakes)
+        res = ctl.solve(grid, terminal, progress=progress)
+        try:
+            found = (grid, res, *ctl.roll(res, soc0))
+        except ValueError:
+            found = None
+            if span is not None:
+                width = max(whi - wlo, hi - lo)  # no path in the window: the whole range
+                continue
+            break
+        soc = found[2]
+        edge = 2 * soc_step
+        # an edge within half a step of a limit is that limit (the grid is built in whole
+        # steps from the target: 0.7 + 200 x 0.0005 = 0.7999999999999999 < 0.8 kept the
+        # window widening forever once the optimum reached a charge limit of 0.8)
+        touch = ((grid[0] > lo + soc_step / 2 and soc.min() < grid[0] + edge)
+                 or (grid[-1] < hi - soc_step / 2 and soc.max() > grid[-1] - edge))
+        if span is None or not touch:
+            break
+        width *= 2
+    if found is None:
+        raise InfeasibleCycleError(
+            f"{cycle.name} cannot be followed from SOC {soc0:.3f} with the battery within "
+            f"its limits on the SOC grid [{grid[0]:.4f}, {grid[-1]:.4f}] (steps "
+            f"{soc_step:g}, {p[1] - p[0]:.0f} W): the cycle is at the powertrain's limit; "
+            "a finer grid (soc_step, p_step) may find a path")
+    return found, width
+
+
+def _value_of_soc(ctl, res, grid, soc0) -> float:
+    """The optimum's marginal value of charge at the initial SOC [g per unit SOC]: the
+    slope of the initial cost-to-go over the three grid points around it (NaN where one
+    is infeasible)."""
+    h = grid[1] - grid[0]
+    j0 = ctl.initial_cost_to_go(res)
+    k0 = int(round((soc0 - grid[0]) / h))
+    sl = j0[max(k0 - 1, 0):k0 + 2]
+    return float(-(sl[-1] - sl[0]) / (h * (len(sl) - 1))) if np.all(np.isfinite(sl)) else \
+        float("nan")
 
 
 class _Plain:
