@@ -118,19 +118,7 @@ def _solve(comp, vals, known, unknown, steady, branch):
     subs = {sp.Symbol(k): sp.Float(v) for k, v in vals.items()}
     ksyms = [_sym(comp, k) for k in known]
     usyms = {_sym(comp, u): u for u in unknown}
-    # the component's own variables may serve as intermediates
-    inter = {_sym(comp, n) for n, d in comp.declarations().items()
-             if getattr(d, "kind", "") == "variable" and n not in known and n not in unknown}
-    zero = {sp.Symbol(f"der({comp.path}.{s})"): 0 for s in steady}
-    solvable = set(usyms) | inter
-    allowed = set(ksyms) | solvable | set(subs)
-    eqs = []
-    for eq in comp.equations():
-        r = (eq.lhs - eq.rhs).replace(der, lambda x: sp.Symbol(f"der({x.name})"))
-        r = r.xreplace(zero)
-        fs = r.free_symbols
-        if fs & solvable and fs <= allowed:
-            eqs.append(r)
+    eqs, solvable = _equations_for(comp, subs, ksyms, known, unknown, usyms, steady)
     sol: dict[sp.Symbol, sp.Basic] = {}
 
     def pending(r):
@@ -148,11 +136,36 @@ def _solve(comp, vals, known, unknown, steady, branch):
     for x in list(sol):
         for _ in range(len(sol)):
             sol[x] = sol[x].xreplace(sol)
+    return _lambdified(sol, usyms, ksyms, vals)
+
+
+def _equations_for(comp, subs, ksyms, known, unknown, usyms, steady):
+    """The component's equations (``steady``: those derivatives zero) that hold an
+    unknown or an intermediate (its own variables may serve) and nothing else but the
+    known values and the parameters; and the symbols that may be solved for."""
+    inter = {_sym(comp, n) for n, d in comp.declarations().items()
+             if getattr(d, "kind", "") == "variable" and n not in known and n not in unknown}
+    zero = {sp.Symbol(f"der({comp.path}.{s})"): 0 for s in steady}
+    solvable = set(usyms) | inter
+    allowed = set(ksyms) | solvable | set(subs)
+    eqs = []
+    for eq in comp.equations():
+        r = (eq.lhs - eq.rhs).replace(der, lambda x: sp.Symbol(f"der({x.name})"))
+        r = r.xreplace(zero)
+        fs = r.free_symbols
+        if fs & solvable and fs <= allowed:
+            eqs.append(r)
+    return eqs, solvable
+
+
+def _lambdified(sol, usyms, ksyms, vals):
+    """The solutions with plain argument symbols (known values ``_k``, parameters
+    ``_p``), their numpy functions and the parameters they read."""
     plain = {k: sp.Symbol(f"_k{j}") for j, k in enumerate(ksyms)}
     params = sorted({p.name for s in usyms for p in sol[s].free_symbols} & set(vals))
     plain.update({sp.Symbol(p): sp.Symbol(f"_p{j}") for j, p in enumerate(params)})
     exprs = {usyms[s]: sol[s].xreplace(plain) for s in usyms}
-    args = [sp.Symbol(f"_k{j}") for j in range(len(known))] + \
+    args = [sp.Symbol(f"_k{j}") for j in range(len(ksyms))] + \
         [sp.Symbol(f"_p{j}") for j in range(len(params))]
     funcs = {k: sp.lambdify(args, e, "numpy") for k, e in exprs.items()}
     return exprs, funcs, params
