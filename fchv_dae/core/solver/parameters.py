@@ -36,31 +36,7 @@ class _ParametersMixin:
         """
         vals = dict(self.parameters)
         for k, v in (params or {}).items():
-            if k in self.derived_names:
-                expr = self.flat.derived[k]
-                src = ", ".join(sorted(s.name for s in
-                                       self.flat.derived_resolved[k].free_symbols))
-                raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
-                                     f"set {src} instead")
-            if k in self.info and self.info[k].constant:
-                raise ParameterError(f"{k!r} is a physical constant "
-                                     f"({self.info[k].description}), not a parameter; "
-                                     "it cannot be set")
-            if k not in vals and k in self.info:
-                raise ParameterError(self._computed_message(k))
-            if k not in vals:
-                import difflib
-
-                close = difflib.get_close_matches(k, vals, n=3)
-                raise ParameterError(f"unknown parameter {k!r}"
-                                     + (f"; did you mean {', '.join(close)}?" if close else ""))
-            try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
-            if not math.isfinite(fv):
-                raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
-            vals[k] = fv
+            vals[k] = self._settable_value(k, v, vals)
         if self.derived_names:
             dv = np.array(self.derived_fun([vals[n] for n in self.p_names])).ravel()
             derived = dict(zip(self.derived_names, map(float, dv), strict=True))
@@ -79,6 +55,36 @@ class _ParametersMixin:
                               "component or pass it in params)")
             self.check_bounds({k: vals[k] for k in self.derived_names})
         return vals
+
+    def _settable_value(self, k: str, v, vals: dict) -> float:
+        """``v`` as the value of parameter ``k``, or a ParameterError that says what ``k``
+        is when it cannot be set (derived, a constant, computed, unknown) or what is
+        wrong with ``v`` (no number, not finite)."""
+        if k in self.derived_names:
+            expr = self.flat.derived[k]
+            src = ", ".join(sorted(s.name for s in
+                                   self.flat.derived_resolved[k].free_symbols))
+            raise ParameterError(f"parameter {k!r} is derived ({k} = {sp.sstr(expr)}): "
+                                 f"set {src} instead")
+        if k in self.info and self.info[k].constant:
+            raise ParameterError(f"{k!r} is a physical constant "
+                                 f"({self.info[k].description}), not a parameter; "
+                                 "it cannot be set")
+        if k not in vals and k in self.info:
+            raise ParameterError(self._computed_message(k))
+        if k not in vals:
+            import difflib
+
+            close = difflib.get_close_matches(k, vals, n=3)
+            raise ParameterError(f"unknown parameter {k!r}"
+                                 + (f"; did you mean {', '.join(close)}?" if close else ""))
+        try:
+            fv = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter {k!r} = {v!r} is not a number") from None
+        if not math.isfinite(fv):
+            raise ParameterError(f"parameter {k!r} = {v!r} is not finite")
+        return fv
 
     def check_bounds(self, values: dict, source: str = "") -> None:
         """ParameterError for the first value outside its parameter's bounds (or not an
