@@ -241,6 +241,18 @@ def differentiate(flat, diff: dict[int, int], variables: _Vars):
     return chains, equations
 
 
+def _stage_candidates(top, selected, variables: _Vars, rows) -> list[str]:
+    """A stage's candidate dummy derivatives that its equations hold: at the first
+    stage every derivative present, after it the antiderivatives of the derivatives
+    of order >= 2 the previous stage chose."""
+    if selected is None:
+        cols = sorted({variables.name(b, m) for b, m in top.items() if m >= 1})
+    else:
+        cols = sorted({variables.name(variables.of[c][0], variables.of[c][1] - 1)
+                       for c in selected if variables.of[c][1] >= 2})
+    return [c for c in cols if any(r.has(sp.Symbol(c)) for r in rows)]
+
+
 def select_dummies(flat, diff, chains, variables: _Vars, present: set[str]) -> list[str]:
     """Step 3: the dummy derivatives, stage by stage (see the module docstring)."""
     top: dict[str, int] = {}
@@ -262,13 +274,8 @@ def select_dummies(flat, diff, chains, variables: _Vars, present: set[str]) -> l
     selected: list[str] | None = None
     for stage in range(1, max(diff.values()) + 1):
         rows_eq = [chains[i][k - stage + 1] for i, k in sorted(diff.items()) if k >= stage]
-        if selected is None:
-            cols = sorted({variables.name(b, m) for b, m in top.items() if m >= 1})
-        else:
-            cols = sorted({variables.name(variables.of[c][0], variables.of[c][1] - 1)
-                           for c in selected if variables.of[c][1] >= 2})
         rows = [e.residual for e in rows_eq]
-        cols = [c for c in cols if any(r.has(sp.Symbol(c)) for r in rows)]
+        cols = _stage_candidates(top, selected, variables, rows)
         prefs = [(0 if variables.of[c][1] >= 2 else 1, *antideriv_start(c)) for c in cols]
         sel = None
         for v in (vals, _values(flat, rng)):  # start values, then random ones
@@ -311,20 +318,10 @@ def reduce_index(flat, structure):
     return _assemble(flat, equations, variables, present, dummies, red)
 
 
-def _assemble(flat, equations, variables: _Vars, present: set[str], dummies: list[str], red):
-    """Step 4: states, algebraics and metadata of the reduced system."""
+def _derivative_infos(flat, unknowns, variables: _Vars, dummy_set):
+    """``info``, ``start`` and ``guess`` with the new derivatives (and dummies): unit
+    from their antiderivative's, start and guess 0."""
     from .units import derivative_unit
-
-    dummy_set = set(dummies)
-    base_names = set(flat.states) | set(flat.algebraics)
-    unknowns = sorted(present | base_names, key=lambda n: (variables.of[n][1], n))
-    states = [n for n in unknowns if der_name(n) in present and der_name(n) not in dummy_set]
-    state_set = set(states)
-    der_of_states = {der_name(n) for n in states}
-    order = {n: k for k, n in enumerate(list(flat.states) + list(flat.algebraics))}
-    states.sort(key=lambda n: (order.get(n, len(order)), n))
-    algebraics = [n for n in unknowns if n not in state_set and n not in der_of_states]
-    algebraics.sort(key=lambda n: (order.get(n, len(order)), n))
 
     info, start, guess = dict(flat.info), dict(flat.start), dict(flat.guess)
     for n in unknowns:
@@ -339,17 +336,41 @@ def _assemble(flat, equations, variables: _Vars, present: set[str], dummies: lis
                           prev.component)
         start[n] = sp.Float(0.0)
         guess[n] = 0.0
-    red.states_removed = [s for s in flat.states if s not in state_set]
-    red.states_added = [s for s in states if s not in set(flat.states)]
-    for n in red.states_removed:
-        info[n] = replace(info[n], kind="algebraic")
-    for n in red.states_added:
-        info[n] = replace(info[n], kind="state")
+    return info, start, guess
+
+
+def _check_reinits(flat, states) -> None:
+    """ModelError for an event that re-initialises a variable no longer a state."""
+    state_set = set(states)
     for ev in flat.events:
         bad = sorted(s.name for s in ev.reinit if s.name not in state_set)
         if bad:
             raise ModelError(f"event {ev.name!r} re-initialises {', '.join(bad)}, which the "
                              "index reduction computes from the constraints (not a state); "
                              "re-initialise a state that is kept: " + ", ".join(states))
+
+
+def _assemble(flat, equations, variables: _Vars, present: set[str], dummies: list[str], red):
+    """Step 4: states, algebraics and metadata of the reduced system."""
+
+    dummy_set = set(dummies)
+    base_names = set(flat.states) | set(flat.algebraics)
+    unknowns = sorted(present | base_names, key=lambda n: (variables.of[n][1], n))
+    states = [n for n in unknowns if der_name(n) in present and der_name(n) not in dummy_set]
+    state_set = set(states)
+    der_of_states = {der_name(n) for n in states}
+    order = {n: k for k, n in enumerate(list(flat.states) + list(flat.algebraics))}
+    states.sort(key=lambda n: (order.get(n, len(order)), n))
+    algebraics = [n for n in unknowns if n not in state_set and n not in der_of_states]
+    algebraics.sort(key=lambda n: (order.get(n, len(order)), n))
+
+    info, start, guess = _derivative_infos(flat, unknowns, variables, dummy_set)
+    red.states_removed = [s for s in flat.states if s not in state_set]
+    red.states_added = [s for s in states if s not in set(flat.states)]
+    for n in red.states_removed:
+        info[n] = replace(info[n], kind="algebraic")
+    for n in red.states_added:
+        info[n] = replace(info[n], kind="state")
+    _check_reinits(flat, states)
     return replace(flat, equations=equations, states=states, algebraics=algebraics,
                    info=info, start=start, guess=guess, index_reduction=red)
