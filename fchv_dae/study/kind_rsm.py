@@ -126,10 +126,8 @@ def _rank(ctx: Context, recs: dict) -> tuple:
 def run(study: Study, ctx: Context) -> None:
     d, o = study.options.design, study.options.optimizer
     flo, fhi = study.bounds
-    integer = np.array([v.integer for v in study.variables])
-    cycles, k = study.cycles, len(study.variables)
     model = doe.PolynomialModel(d.model, study.variable_names)
-    responses = [(m, c) for m in study.responses for c in cycles]
+    responses = [(m, c) for m in study.responses for c in study.cycles]
     if study.baseline:
         ctx.evaluate([None], "baseline", 0, defer=True)
     rows: list = []  # (round, point) of every design point, once; confirms: (point, recs)
@@ -144,74 +142,109 @@ def run(study: Study, ctx: Context) -> None:
             if ctx.measure(best[1]) is None:
                 break
             lo, hi = trust_region(study, best[0].astype(float), o.shrink ** r)
-        region = [v.model_copy(update={"min": a, "max": b})
-                  for v, a, b in zip(study.variables, lo, hi, strict=True)]
-        pts = doe.generate(region, d.method, d.model, n_points(study.options, region),
-                           d.seed + r, d.levels, d.starts, d.replicates)
-        seen = {point_id(p) for _, p in rows}
-        rows += [(r, p) for p in pts if point_id(p) not in seen]
-        ctx.evaluate(list(pts), "design", r)
-        tol = 1e-9 * np.maximum(hi - lo, 1e-300)
-        inside = [(p, recs) for _, p, recs in _design(ctx, rows, r)
-                  if np.all((p >= lo - tol) & (p <= hi + tol))]
-        coded = doe.to_coded(np.array([p for p, _ in inside]).reshape(-1, k), flo, fhi)
+        inside, coded = _design_round(study, ctx, rows, r, lo, hi)
         try:
-            fits = {}
-            for m, c in responses:
-                use = [i for i, (_, recs) in enumerate(inside) if recs[c]["status"] == "ok"]
-                if not use:
-                    raise StudyError(f"response {m}@{c}: no valid run; see `fchv study show`")
-                fits[m, c] = fit(coded[use], [inside[i][1][c]["metrics"][m] for i in use],
-                                 model, f"{m}@{c}")
+            fits = _fits(model, responses, inside, coded)
         except StudyError:
             if r == 0:
                 ctx.store.consolidate()
                 raise
             break  # a later round that cannot be fitted ends the sequence
-        # ---- the objective and constraint surfaces (linear in the term vector)
-        one = np.eye(model.n_terms)[0]
-
-        def surface(e, c, fits=fits, one=one):
-            return e.const * one + sum(a * fits[mm, c].coef for mm, a in e.coefs)
-
-        obj = sum(w * surface(study.objective, c) for c, w in study.weights.items())
-        con = np.array([surface(mg, c) for _, mg in study.constraints for c in cycles]
-                       ).reshape(-1, model.n_terms)
-        # SQP starts: the best complete runs; objective and margins scaled by their spread
-        sign = -1.0 if study.sense == "maximize" else 1.0
-        meas = [ctx.measure(recs) for _, recs in inside]
-        ok = [i for i, mm in enumerate(meas) if mm is not None]
-        got = [study.measure({c: rr["metrics"] for c, rr in inside[i][1].items()}) for i in ok]
-        vals, marg = np.array([g[0] for g in got]), np.array([g[1].ravel() for g in got])
-        order = sorted(ok, key=lambda i: (meas[i][1] > 0, meas[i][0]))[: o.starts]
-        s_obj = (float(np.std(vals)) or float(np.mean(np.abs(vals))) or 1.0) if ok else 1.0
-        s_con = np.array([(float(np.std(marg[:, j])) or 1.0) if ok else 1.0
-                          for j in range(con.shape[0])])
-        c_obj, c_con = sign * obj / abs(s_obj), con / s_con[:, None]
-        bounds = np.column_stack([doe.to_coded(lo, flo, fhi), doe.to_coded(hi, flo, fhi)])
-        res = sqp_minimize(
-            lambda x, c_obj=c_obj: float(model.matrix(x)[0] @ c_obj),
-            coded[order] if order else bounds.mean(axis=1)[None, :], [tuple(b) for b in bounds],
-            [lambda x, row=row: float(model.matrix(x)[0] @ row) for row in c_con],
-            grad=lambda x, c_obj=c_obj: model.jacobian(x).T @ c_obj,
-            constraint_grads=[lambda x, row=row: model.jacobian(x).T @ row for row in c_con],
-            discrete=[doe.to_coded(np.arange(round(a), round(b) + 1.0), v.min, v.max)
-                      if v.integer else None for v, a, b in zip(study.variables, lo, hi,
-                                                                 strict=True)],
-            maxiter=o.maxiter, ftol=o.ftol)
-        x = doe.to_natural(res.x, flo, fhi)
-        x[integer] = np.round(x[integer])
-        x = np.clip(x, lo, hi)
-        recs = ctx.evaluate([x], "confirm", r)[0]
-        confirms.append((x, recs))
-        got = ctx.measure(recs)
-        for key, val in zip(history, (obj, con, bounds[:, 0], bounds[:, 1], doe.to_coded(
-                x, flo, fhi), float(model.matrix(res.x)[0] @ obj), math.nan if got is None
-                else sign * got[0], *([getattr(fits[rc], a) for rc in responses]
-                                      for a in ("r2", "r2_pred", "n"))), strict=True):
-            history[key].append(val)
+        _optimum_round(study, ctx, model, responses, fits, inside, coded, lo, hi, r,
+                       confirms, history)
         ctx.store.consolidate()
     _results(study, ctx, model, responses, history, confirms)
+
+
+def _design_round(study: Study, ctx: Context, rows: list, r: int, lo, hi):
+    """Round ``r``'s design in the region ``lo``-``hi`` (new points added to ``rows``)
+    run; the design points of every round so far inside the region, with their records,
+    and their coded coordinates."""
+    d = study.options.design
+    flo, fhi = study.bounds
+    region = [v.model_copy(update={"min": a, "max": b})
+              for v, a, b in zip(study.variables, lo, hi, strict=True)]
+    pts = doe.generate(region, d.method, d.model, n_points(study.options, region),
+                       d.seed + r, d.levels, d.starts, d.replicates)
+    seen = {point_id(p) for _, p in rows}
+    rows += [(r, p) for p in pts if point_id(p) not in seen]
+    ctx.evaluate(list(pts), "design", r)
+    tol = 1e-9 * np.maximum(hi - lo, 1e-300)
+    inside = [(p, recs) for _, p, recs in _design(ctx, rows, r)
+              if np.all((p >= lo - tol) & (p <= hi + tol))]
+    coded = doe.to_coded(np.array([p for p, _ in inside]).reshape(-1, len(study.variables)),
+                         flo, fhi)
+    return inside, coded
+
+
+def _fits(model, responses, inside, coded) -> dict:
+    """A surface per response and cycle on the valid runs; StudyError where none is."""
+    fits = {}
+    for m, c in responses:
+        use = [i for i, (_, recs) in enumerate(inside) if recs[c]["status"] == "ok"]
+        if not use:
+            raise StudyError(f"response {m}@{c}: no valid run; see `fchv study show`")
+        fits[m, c] = fit(coded[use], [inside[i][1][c]["metrics"][m] for i in use],
+                         model, f"{m}@{c}")
+    return fits
+
+
+def _optimum_round(study: Study, ctx: Context, model, responses, fits, inside, coded, lo,
+                   hi, r: int, confirms: list, history: dict) -> None:
+    """SQP on the round's surfaces from its best runs, the optimum confirmed by a run;
+    the round's surfaces, region, optimum, prediction and fits added to ``history``."""
+    o = study.options.optimizer
+    flo, fhi = study.bounds
+    integer = np.array([v.integer for v in study.variables])
+    # ---- the objective and constraint surfaces (linear in the term vector)
+    one = np.eye(model.n_terms)[0]
+
+    def surface(e, c):
+        return e.const * one + sum(a * fits[mm, c].coef for mm, a in e.coefs)
+
+    obj = sum(w * surface(study.objective, c) for c, w in study.weights.items())
+    con = np.array([surface(mg, c) for _, mg in study.constraints for c in study.cycles]
+                   ).reshape(-1, model.n_terms)
+    sign = -1.0 if study.sense == "maximize" else 1.0
+    order, s_obj, s_con = _starts_and_scales(study, ctx, inside, con.shape[0])
+    c_obj, c_con = sign * obj / abs(s_obj), con / s_con[:, None]
+    bounds = np.column_stack([doe.to_coded(lo, flo, fhi), doe.to_coded(hi, flo, fhi)])
+    res = sqp_minimize(
+        lambda x: float(model.matrix(x)[0] @ c_obj),
+        coded[order] if order else bounds.mean(axis=1)[None, :], [tuple(b) for b in bounds],
+        [lambda x, row=row: float(model.matrix(x)[0] @ row) for row in c_con],
+        grad=lambda x: model.jacobian(x).T @ c_obj,
+        constraint_grads=[lambda x, row=row: model.jacobian(x).T @ row for row in c_con],
+        discrete=[doe.to_coded(np.arange(round(a), round(b) + 1.0), v.min, v.max)
+                  if v.integer else None for v, a, b in zip(study.variables, lo, hi,
+                                                             strict=True)],
+        maxiter=o.maxiter, ftol=o.ftol)
+    x = doe.to_natural(res.x, flo, fhi)
+    x[integer] = np.round(x[integer])
+    x = np.clip(x, lo, hi)
+    recs = ctx.evaluate([x], "confirm", r)[0]
+    confirms.append((x, recs))
+    got = ctx.measure(recs)
+    confirmed = math.nan if got is None else sign * got[0]
+    row = (obj, con, bounds[:, 0], bounds[:, 1], doe.to_coded(x, flo, fhi),
+           float(model.matrix(res.x)[0] @ obj), confirmed,
+           *([getattr(fits[rc], a) for rc in responses] for a in ("r2", "r2_pred", "n")))
+    for key, val in zip(history, row, strict=True):
+        history[key].append(val)
+
+
+def _starts_and_scales(study: Study, ctx: Context, inside, n_con: int):
+    """SQP starts (the best complete runs, feasible first) and the objective's and the
+    margins' scales (their spread over the complete runs; 1 where there is none)."""
+    meas = [ctx.measure(recs) for _, recs in inside]
+    ok = [i for i, mm in enumerate(meas) if mm is not None]
+    got = [study.measure({c: rr["metrics"] for c, rr in inside[i][1].items()}) for i in ok]
+    vals, marg = np.array([g[0] for g in got]), np.array([g[1].ravel() for g in got])
+    order = sorted(ok, key=lambda i: (meas[i][1] > 0, meas[i][0]))[: study.options.optimizer.starts]
+    s_obj = (float(np.std(vals)) or float(np.mean(np.abs(vals))) or 1.0) if ok else 1.0
+    s_con = np.array([(float(np.std(marg[:, j])) or 1.0) if ok else 1.0
+                      for j in range(n_con)])
+    return order, s_obj, s_con
 
 
 def _design(ctx: Context, rows: list, upto: int) -> list:
