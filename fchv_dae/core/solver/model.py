@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import pickle
 import threading
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -94,8 +95,30 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
         self._flat = flat
         self.options = options or SolverOptions()
         fs = flat
-        # what a simulation reads of the flat model, held apart from its sympy
-        # equations (see :attr:`flat`)
+        self._declare_names(fs)
+        steps = causalize(fs)
+        # unknowns left for IDAS: those of implicit blocks (possibly some der(x))
+        self.z_names = [n for st_ in steps if st_[0] == "implicit" for n in st_[1]]
+        self.n_explicit = sum(1 for st_ in steps if st_[0] == "explicit")
+        S = self._symbols()
+        F, env, tr = self._equation_functions(fs, steps, S)
+        if len(self.x_names) == 0:
+            raise ParameterError("the model has no differential state; nothing to integrate")
+        self._tolerances(fs)
+        self._integrator_dae(S)
+        # the disk-cache key (set by compile_model): C libraries of the integrators
+        # are kept beside the cache entry under it
+        self._cache_key: str | None = None
+        # consistent initialisation: solve alg(z; x, ...) = 0
+        par = ca.vertcat(S.x, S.p, S.d, S.u, S.du, S.t)
+        self._g_fun = ca.Function("g", [S.z, par], [F]) if S.z.numel() else None
+        self._event_functions(fs, S, tr)
+        self._output_functions(fs, S, env, tr)
+        self._make_solvers()
+
+    def _declare_names(self, fs) -> None:
+        """What a simulation reads of the flat model, held apart from its sympy
+        equations (see :attr:`flat`)."""
         self.name = fs.name
         self.info = fs.info
         self.parameters = fs.parameters
@@ -107,32 +130,38 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
         self.p_names = list(fs.parameters)
         self.d_names = list(fs.discretes)
         self.u_names = list(fs.inputs)
-        steps = causalize(fs)
-        # unknowns left for IDAS: those of implicit blocks (possibly some der(x))
-        self.z_names = [n for st_ in steps if st_[0] == "implicit" for n in st_[1]]
-        ns, nz, npar, nd, nu = (len(self.x_names), len(self.z_names), len(self.p_names),
-                                len(self.d_names), len(self.u_names))
-        self.n_explicit = sum(1 for st_ in steps if st_[0] == "explicit")
-        x = ca.SX.sym("x", ns)
-        z = ca.SX.sym("z", nz)
-        p = ca.SX.sym("p", npar)
-        d = ca.SX.sym("d", nd)
-        u = ca.SX.sym("u", nu)
-        du = ca.SX.sym("du", nu)
-        t = ca.SX.sym("t")
-        base = {TIME: t}
+
+    def _symbols(self) -> SimpleNamespace:
+        """The CasADi symbols of the run state (states, implicit unknowns, parameters,
+        discretes, inputs and their slopes, time) and the sympy-to-CasADi map of all
+        but the implicit unknowns."""
+        S = SimpleNamespace(x=ca.SX.sym("x", len(self.x_names)),
+                            z=ca.SX.sym("z", len(self.z_names)),
+                            p=ca.SX.sym("p", len(self.p_names)),
+                            d=ca.SX.sym("d", len(self.d_names)),
+                            u=ca.SX.sym("u", len(self.u_names)),
+                            du=ca.SX.sym("du", len(self.u_names)), t=ca.SX.sym("t"))
+        S.args = [S.x, S.z, S.p, S.d, S.u, S.du, S.t]
+        base = {TIME: S.t}
         for k, n in enumerate(self.x_names):
-            base[sp.Symbol(n)] = x[k]
+            base[sp.Symbol(n)] = S.x[k]
         for k, n in enumerate(self.p_names):
-            base[sp.Symbol(n)] = p[k]
+            base[sp.Symbol(n)] = S.p[k]
         for k, n in enumerate(self.d_names):
-            base[sp.Symbol(n)] = d[k]
+            base[sp.Symbol(n)] = S.d[k]
         for k, n in enumerate(self.u_names):
-            base[sp.Symbol(n)] = u[k]
-            base[sp.Symbol(f"der({n})")] = du[k]
-        env = dict(base)
+            base[sp.Symbol(n)] = S.u[k]
+            base[sp.Symbol(f"der({n})")] = S.du[k]
+        S.base = base
+        return S
+
+    def _equation_functions(self, fs, steps, S):
+        """The algebraic residual and the ODE right-hand side of the causalised model,
+        and the full residual (verification and diagnostics); the residual, the
+        variables' expressions and the translator for the rest of the build."""
+        env = dict(S.base)
         for k, n in enumerate(self.z_names):
-            env[sp.Symbol(n)] = z[k]
+            env[sp.Symbol(n)] = S.z[k]
         tr = SympyToCasadi(env)
         alg = []
         for st_ in steps:
@@ -142,25 +171,25 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
                 alg.extend(tr(fs.equations[i].residual) for i in st_[2])
         F = ca.vertcat(*alg) if alg else ca.SX(0, 1)
         wexpr = ca.vertcat(*[env[der_symbol(n)] for n in self.x_names])
-        zz = z
-        args = [x, zz, p, d, u, du, t]
-        self.alg_fun = ca.Function("alg", args, [F])
-        self.ode_fun = ca.Function("ode", args, [wexpr])
+        self.alg_fun = ca.Function("alg", S.args, [F])
+        self.ode_fun = ca.Function("ode", S.args, [wexpr])
         # full residual over [der(x); all algebraics] (verification and diagnostics)
         full_names = [f"der({n})" for n in self.x_names] + list(fs.algebraics)
         wz = ca.SX.sym("wz", len(full_names))
-        env_full = dict(base)
+        env_full = dict(S.base)
         for k, n in enumerate(full_names):
             env_full[sp.Symbol(n)] = wz[k]
         trf = SympyToCasadi(env_full)
         self.full_names = full_names
-        self.res_fun = ca.Function("residual", [x, wz, p, d, u, du, t],
+        self.res_fun = ca.Function("residual", [S.x, wz, S.p, S.d, S.u, S.du, S.t],
                                    [ca.vertcat(*[trf(e.residual) for e in fs.equations])])
+        return F, env, tr
+
+    def _tolerances(self, fs) -> None:
+        """Per-variable absolute tolerances from declared nominal values (reltol *
+        nominal, never tighter than abstol) and the Rosenbrock method's scaling."""
         o = self.options
-        if ns == 0:
-            raise ParameterError("the model has no differential state; nothing to integrate")
-        # per-variable absolute tolerances from declared nominal values: reltol*nominal
-        # (never tighter than abstol)
+
         def abstols(names):
             return np.array([max(o.abstol, o.reltol * abs(nom))
                              if (nom := self._nominal(fs, n)) else o.abstol for n in names])
@@ -170,24 +199,30 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
         # is integrated scaled, x = s * xs with s = abstol_i / abstol, which gives
         # xs the tolerance abstol and x the tolerance abstol_i
         self._x_scale = (self.abstol_states / o.abstol if o.method == "rosenbrock"
-                         else np.ones(ns))
+                         else np.ones(len(self.x_names)))
         # the implicit unknowns the same way for the Rosenbrock method, whose error test
         # includes them (bus currents crossing zero held to 1e-8 A: the paper vehicle
         # took 7-8 % more step attempts per cycle than with reltol*nominal); IDAS leaves
         # them out of its error test (suppress_algebraic)
         self.abstol_implicit = abstols(self.z_names)
         self._z_scale = (self.abstol_implicit / o.abstol if o.method == "rosenbrock"
-                         else np.ones(nz))
+                         else np.ones(len(self.z_names)))
+
+    def _integrator_dae(self, S) -> None:
+        """The DAE the integrators take (scaled states and unknowns, time scaled to the
+        step, inputs linear over it) and the integrators' options."""
+        o = self.options
+        nu, nz = len(self.u_names), len(self.z_names)
         scaled = bool(np.any(self._x_scale != 1.0))
-        xs = ca.SX.sym("xs", ns) if scaled else x
+        xs = ca.SX.sym("xs", len(self.x_names)) if scaled else S.x
         z_scaled = bool(np.any(self._z_scale != 1.0))
-        zs = ca.SX.sym("zs", nz) if z_scaled else zz
+        zs = ca.SX.sym("zs", nz) if z_scaled else S.z
         # integrator in scaled time
         u0, t0, h, tau = ca.SX.sym("u0", nu), ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("tau")
-        P = ca.vertcat(p, d, u0, du, t0, h)
-        sargs = (xs * ca.DM(self._x_scale) if scaled else x,
-                 zs * ca.DM(self._z_scale) if z_scaled else zz, p, d, u0 + du * tau * h, du,
-                 t0 + tau * h)
+        P = ca.vertcat(S.p, S.d, u0, S.du, t0, h)
+        sargs = (xs * ca.DM(self._x_scale) if scaled else S.x,
+                 zs * ca.DM(self._z_scale) if z_scaled else S.z, S.p, S.d,
+                 u0 + S.du * tau * h, S.du, t0 + tau * h)
         ode = h * self.ode_fun(*sargs)
         ode = ode / ca.DM(self._x_scale) if scaled else ode
         alg = self.alg_fun(*sargs) if nz else ca.SX(0, 1)
@@ -214,13 +249,12 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
         else:
             iopts = {"abstol": o.abstol, "reltol": o.reltol, "max_num_steps": o.max_num_steps}
         self._dae, self._iopts = dae, iopts
-        # the disk-cache key (set by compile_model): C libraries of the integrators
-        # are kept beside the cache entry under it
-        self._cache_key: str | None = None
-        # consistent initialisation: solve alg(z; x, ...) = 0
-        par = ca.vertcat(x, p, d, u, du, t)
-        self._g_fun = ca.Function("g", [zz, par], [F]) if nz else None
-        # guards, conditions, actions
+
+    def _event_functions(self, fs, S, tr) -> None:
+        """Guards, their enabling conditions, the settle step, the events' actions and
+        re-initialisations, the assignments of the discretes."""
+        p, d, args = S.p, S.d, S.args
+        ns, nz = len(self.x_names), len(self.z_names)
         ev = fs.events
         self.event_names = [e.name for e in ev]
         self.event_dir = np.array([e.direction for e in ev], dtype=float)
@@ -240,12 +274,20 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
         # (the Rosenbrock method's only: IDAS, started from its more converged values,
         # failed on WLTC 3a/3b with IDA_REP_RES_ERR, a battery current of 1e-157 A
         # where the rootfinders leave ~1e-12; it keeps the rootfinders, as before)
-        self._settle_fun = (self._build_settle(ns) if o.method == "rosenbrock"
+        self._settle_fun = (self._build_settle(ns) if self.options.method == "rosenbrock"
                             and 0 < nz <= SETTLE_MAX_UNKNOWNS else None)
+        self._action_functions(fs, S, tr)
+        self.terminal = [e.terminal for e in ev]
+
+    def _action_functions(self, fs, S, tr) -> None:
+        """Each event's new discretes and re-initialised states, and the assignments
+        of the discretes (in their order, each seeing the ones before)."""
+        x, p, d, args = S.x, S.p, S.d, S.args
+        ns, nd = len(self.x_names), len(self.d_names)
         dsym = {sp.Symbol(n): k for k, n in enumerate(self.d_names)}
         xsym = {sp.Symbol(n): k for k, n in enumerate(self.x_names)}
         self.action_funs = []
-        for e in ev:
+        for e in fs.events:
             dnew = [d[k] for k in range(nd)]
             for s, val in e.actions.items():
                 dnew[dsym[s]] = tr(val)
@@ -265,24 +307,25 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
             self.assign_fun = ca.Function("assigns", [d, p], [ca.densify(cur)])
         else:
             self.assign_fun = None
-        self.terminal = [e.terminal for e in ev]
-        # outputs: states, algebraics, aliases
+
+    def _output_functions(self, fs, S, env, tr) -> None:
+        """The outputs (states, algebraics, aliases), the derived parameters, the
+        states' start values and the implicit unknowns' first guesses."""
         alias_names = list(fs.aliases)
         self.out_names = self.x_names + list(fs.algebraics) + alias_names
-        outs = [x] + [env[sp.Symbol(n)] for n in fs.algebraics] + [tr(fs.aliases[n])
-                                                                   for n in alias_names]
-        self.out_fun = ca.Function("outputs", args, [ca.densify(ca.vertcat(
+        outs = [S.x] + [env[sp.Symbol(n)] for n in fs.algebraics] + [tr(fs.aliases[n])
+                                                                     for n in alias_names]
+        self.out_fun = ca.Function("outputs", S.args, [ca.densify(ca.vertcat(
             *[ca.vec(o) for o in outs]))])
         # derived parameters (bind()): values from the free parameters
         self.derived_names = list(fs.derived)
         resolved = [fs.derived_resolved[n] for n in self.derived_names]
-        self.derived_fun = ca.Function("derived", [p], [ca.vertcat(*map(tr, resolved))
-                                                        if resolved else ca.SX(0, 1)])
+        self.derived_fun = ca.Function("derived", [S.p], [ca.vertcat(*map(tr, resolved))
+                                                          if resolved else ca.SX(0, 1)])
         # start values of states (expressions of parameters)
-        self.start_fun = ca.Function("start", [p], [ca.vertcat(
+        self.start_fun = ca.Function("start", [S.p], [ca.vertcat(
             *[tr(fs.start[n]) for n in self.x_names])])
         self.guess = np.array([fs.guess.get(n, 0.0) for n in self.z_names])
-        self._make_solvers()
 
     def _make_solvers(self) -> None:
         """The integrators and the Newton solvers (CasADi plugins: rebuilt, not
