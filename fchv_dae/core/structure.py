@@ -236,17 +236,9 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
             raise err
         return st
 
-    trivial = [i for i, cs in enumerate(incidence) if not cs]
-    # an equation in states only is a constraint on states: left to the higher-index test
-    state_set = set(flat.states)
-    if trivial and not any(s.name in state_set for i in trivial
-                           for s in flat.equations[i].residual.free_symbols):
-        eqs = _fmt_eqs(flat, trivial)
-        return fail(OverdeterminedError(
-            "equation(s) with no unknown left (over-determined; likely cause: two "
-            "sources fixing one potential or a parameter-only relation):\n  "
-            + "\n  ".join(eqs), eqs, []))
-
+    err = _trivial_equations(flat, incidence)
+    if err is not None:
+        return fail(err)
     n_eq, n_unk = len(incidence), len(unknowns)
     match = _matching(incidence, n_unk)
     st.matching = {i: int(v) for i, v in enumerate(match) if v >= 0}
@@ -260,13 +252,30 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
                 "grounds fixing one potential, or a variable set twice):\n  " + "\n  ".join(eqs),
                 eqs, []))
         return st
-
     # --- diagnosis ---------------------------------------------------
-    unmatched_eq = [i for i in range(n_eq) if match[i] < 0]
-    matched_vars = set(int(v) for v in match if v >= 0)
-    unmatched_var = [k for k in range(n_unk) if k not in matched_vars]
+    err = _higher_index(flat, st, incidence, n_unk)
+    return fail(err if err is not None else _mismatch(flat, unknowns, incidence, match))
 
-    # merged incidence (state and its derivative are one unknown)
+
+def _trivial_equations(flat, incidence):
+    """OverdeterminedError for equations with no unknown left, or None; an equation in
+    states only is a constraint on states, left to the higher-index test."""
+    trivial = [i for i, cs in enumerate(incidence) if not cs]
+    state_set = set(flat.states)
+    if trivial and not any(s.name in state_set for i in trivial
+                           for s in flat.equations[i].residual.free_symbols):
+        eqs = _fmt_eqs(flat, trivial)
+        return OverdeterminedError(
+            "equation(s) with no unknown left (over-determined; likely cause: two "
+            "sources fixing one potential or a parameter-only relation):\n  "
+            + "\n  ".join(eqs), eqs, [])
+    return None
+
+
+def _higher_index(flat, st, incidence, n_unk):
+    """HigherIndexError (``st.differentiate`` and ``st.index`` set) when the system
+    matches with each state and its derivative as one unknown, else None."""
+    n_eq = len(incidence)
     nstate = len(flat.states)
     sidx = {s: k for k, s in enumerate(flat.states)}
     merged = []
@@ -274,60 +283,82 @@ def analyse(flat, raise_errors: bool = True) -> Structure:
         extra = {sidx[s.name] for s in eq.residual.free_symbols if s.name in sidx}
         merged.append(sorted(set(cs) | extra))
     mm = _matching(merged, n_unk)
-    if n_eq == n_unk and (mm >= 0).all():
-        # higher index: find the equations to differentiate
-        state_vars = {n_unk + k: k for k in range(nstate)}
-        inc2 = []
-        for eq, cs in zip(flat.equations, incidence, strict=True):
-            extra = {n_unk + sidx[s.name] for s in eq.residual.free_symbols
-                     if s.name in sidx}
-            inc2.append(sorted(set(cs) | extra))
-        deriv = {v: k for v, k in state_vars.items()}  # x var -> der(x) unknown index k
-        diff = pantelides(inc2, n_unk + nstate, deriv)
-        st.differentiate = diff
-        st.index = 1 + max(diff.values(), default=0)
-        involved = sorted(diff)
-        eqs = _fmt_eqs(flat, involved)
-        states = sorted({s.name for i in involved for s in flat.equations[i].residual.free_symbols
-                         if s.name in sidx})
-        return fail(HigherIndexError(
-            f"the DAE has index {st.index}: the equation(s)\n  " + "\n  ".join(eqs)
-            + f"\nconstrain the state(s) {', '.join(states)} algebraically, so their "
-            "derivatives are not independent (likely cause: two inertias rigidly tied, two "
-            "capacitors in parallel or an inductor in series with a current source). "
-            "Fix: merge the storages into one (lumped inertia / capacitance) or add a "
-            "compliance (spring, tyre slip, resistor) between them; or flatten with "
-            "index_reduction=True (the default) to reduce it.", eqs, states))
+    if not (n_eq == n_unk and (mm >= 0).all()):
+        return None
+    # higher index: find the equations to differentiate
+    state_vars = {n_unk + k: k for k in range(nstate)}
+    inc2 = []
+    for eq, cs in zip(flat.equations, incidence, strict=True):
+        extra = {n_unk + sidx[s.name] for s in eq.residual.free_symbols
+                 if s.name in sidx}
+        inc2.append(sorted(set(cs) | extra))
+    deriv = {v: k for v, k in state_vars.items()}  # x var -> der(x) unknown index k
+    diff = pantelides(inc2, n_unk + nstate, deriv)
+    st.differentiate = diff
+    st.index = 1 + max(diff.values(), default=0)
+    involved = sorted(diff)
+    eqs = _fmt_eqs(flat, involved)
+    states = sorted({s.name for i in involved for s in flat.equations[i].residual.free_symbols
+                     if s.name in sidx})
+    return HigherIndexError(
+        f"the DAE has index {st.index}: the equation(s)\n  " + "\n  ".join(eqs)
+        + f"\nconstrain the state(s) {', '.join(states)} algebraically, so their "
+        "derivatives are not independent (likely cause: two inertias rigidly tied, two "
+        "capacitors in parallel or an inductor in series with a current source). "
+        "Fix: merge the storages into one (lumped inertia / capacitance) or add a "
+        "compliance (spring, tyre slip, resistor) between them; or flatten with "
+        "index_reduction=True (the default) to reduce it.", eqs, states)
 
-    over_e, over_v = _alternating_reach(incidence, match, start_eqs=unmatched_eq)
-    under_e, under_v = _alternating_reach(incidence, match, start_vars=unmatched_var)
-    over_txt = _fmt_eqs(flat, over_e)
-    under_names = [unknowns[k] for k in under_v]
+
+def _lines(head: str, items: list[str]) -> str:
+    """``head`` and ``items`` one per line, indented, after a line break; "" for none."""
+    return ("\n" + head + "\n  " + "\n  ".join(items)) if items else ""
+
+
+def _likely_cause(flat, unmatched, under_names, over_e) -> str:
+    """A hint for a system that does not match: a missing Ground (only potentials
+    undetermined), two sources fixing one quantity (equations competing)."""
     hints = []
-    if under_names and all(n.endswith(".v") for n in [unknowns[k] for k in unmatched_var]):
+    if under_names and all(n.endswith(".v") for n in unmatched):
         hints.append("potentials are fixed only up to a constant: a Ground is missing")
     if over_e:
         srcs = {flat.equations[i].origin for i in over_e}
         hints.append("two sources may fix one potential or one flow (components: "
                      + ", ".join(sorted(srcs)) + ")")
-    hint = ("likely cause: " + "; ".join(hints)) if hints else ""
+    return ("likely cause: " + "; ".join(hints)) if hints else ""
+
+
+def _mismatch(flat, unknowns, incidence, match):
+    """The over-determined, under-determined or singular part of a system that does
+    not match: the equations and unknowns reached from the unmatched ones, and a
+    likely cause."""
+    n_eq, n_unk = len(incidence), len(unknowns)
+    unmatched_eq = [i for i in range(n_eq) if match[i] < 0]
+    matched_vars = set(int(v) for v in match if v >= 0)
+    unmatched_var = [k for k in range(n_unk) if k not in matched_vars]
+    over_e, over_v = _alternating_reach(incidence, match, start_eqs=unmatched_eq)
+    under_e, under_v = _alternating_reach(incidence, match, start_vars=unmatched_var)
+    over_txt = _fmt_eqs(flat, over_e)
+    under_names = [unknowns[k] for k in under_v]
+    hint = _likely_cause(flat, [unknowns[k] for k in unmatched_var], under_names, over_e)
+    hint = f"\n{hint}" if hint else ""
     if n_eq > n_unk or (over_e and not under_v):
-        return fail(OverdeterminedError(
+        return OverdeterminedError(
             f"over-determined: {n_eq} equations for {n_unk} unknowns; these equations "
             "compete for the same unknowns:\n  " + "\n  ".join(over_txt)
-            + (f"\n{hint}" if hint else ""), over_txt, [unknowns[k] for k in over_v]))
+            + hint, over_txt, [unknowns[k] for k in over_v])
     if n_eq < n_unk or (under_v and not over_e):
-        return fail(UnderdeterminedError(
+        related = _fmt_eqs(flat, under_e)
+        return UnderdeterminedError(
             f"under-determined: {n_eq} equations for {n_unk} unknowns; no equation "
             "determines: " + ", ".join(unknowns[k] for k in unmatched_var)
-            + ("\nrelated equations:\n  " + "\n  ".join(_fmt_eqs(flat, under_e))
-               if under_e else "") + (f"\n{hint}" if hint else ""),
-            _fmt_eqs(flat, under_e), under_names))
-    return fail(SingularError(
+            + _lines("related equations:", related) + hint,
+            related, under_names)
+    return SingularError(
         "structurally singular: equations\n  " + "\n  ".join(over_txt)
         + "\nover-determine their unknowns while "
         + ", ".join(unknowns[k] for k in unmatched_var) + " are left undetermined"
-        + (f"\n{hint}" if hint else ""), over_txt, under_names))
+        + hint, over_txt, under_names)
 
 
 def _sign(a: sp.Basic, positive: set[sp.Symbol]) -> int:
