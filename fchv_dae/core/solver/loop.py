@@ -16,8 +16,11 @@ from .options import KINK_RUN
 class _LoopMixin:
     """The integration loop of :meth:`CompiledModel.simulate`."""
 
-    def _simulate(self, t, params, inputs, attrs, variables=None, arrange=None,
-                  progress=None):
+    def _simulate(self, t, params, inputs, attrs, variables=None,  # noqa: C901
+                  arrange=None, progress=None):
+        # McCabe 58, the one exception outside the two dispatch tables: the run loop's
+        # cases (checks, kinks, event rounds, outputs, interrupts) share its state; a
+        # run-state object to split it by is issue #27's open part
         o = self.options
         tout = np.asarray(t, dtype=float)
         if tout.ndim != 1 or len(tout) < 2 or np.any(np.diff(tout) <= 0) \
