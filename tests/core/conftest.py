@@ -1,6 +1,4 @@
 import contextlib
-import os
-import shutil
 
 import numpy as np
 import pytest
@@ -13,21 +11,9 @@ from fchv_dae.components.electrical import (
     Resistor,
 )
 from fchv_dae.core import System
+from fchv_dae.core.solver import codegen
 
-#: a C compiler on the PATH (codegen.compiler() answers None under FCHV_DAE_JIT=off,
-#: which the fixture below undoes for these tests)
-HAVE_CC = any(shutil.which(n) for n in (os.environ.get("CC"), "gcc", "cc") if n)
-needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler on the PATH")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _compiler_on():
-    """The backend's tests run as a user's runs do, with the C compiler when there is
-    one, also when the suite runs with FCHV_DAE_JIT=off (module scope: before the
-    modules' own model fixtures)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("FCHV_DAE_JIT", "on")
-        yield
+needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on the PATH")
 
 
 def identical(a, b):

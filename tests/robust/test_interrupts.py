@@ -247,7 +247,6 @@ def test_an_interrupted_compile_is_tried_again_by_the_next_run(monkeypatch, tmp_
     from fchv_dae.core import SolverOptions
     from fchv_dae.core.solver import codegen
 
-    monkeypatch.setenv("FCHV_DAE_JIT", "on")  # (also under FCHV_DAE_JIT=off)
     if codegen.compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("FCHV_DAE_CACHE", str(tmp_path))
