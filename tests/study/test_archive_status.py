@@ -7,6 +7,8 @@ from fchv_dae import study
 from fchv_dae.errors import StudyInterrupted
 from fchv_dae.study.store import COMPLETE, STATUS
 
+from .fakes import bowl
+
 TOML = '''
 [study]
 name = "status"
@@ -22,12 +24,6 @@ seed = 1
 '''
 
 
-def _toy(params, cycle, vehicle, controller):
-    p = params.get("hcu.p_threshold", 8000.0)
-    return {"h2_consumed_g": 30 + ((p - 6500) / 1000) ** 2, "soc_initial": 0.7,
-            "soc_final": 0.71, "trace_max_error_kmh": 0.01}
-
-
 class _StopAfter:
     def __init__(self, n):
         self.n = n
@@ -36,7 +32,7 @@ class _StopAfter:
         self.n -= 1
         if self.n < 0:
             raise KeyboardInterrupt
-        return _toy(*args)
+        return bowl(*args)
 
 
 def test_an_interrupted_archive_is_marked_unfinished(tmp_path):
@@ -47,10 +43,10 @@ def test_an_interrupted_archive_is_marked_unfinished(tmp_path):
     assert ds.sizes["eval"] == 3 and ds.attrs[STATUS].startswith("unfinished")
     assert "status: unfinished" in study.summary_text(ds).splitlines()[1]
     # resumed to the end: complete, and show says nothing more
-    done = study.run_study(spec, out, evaluate=_toy)
+    done = study.run_study(spec, out, evaluate=bowl)
     assert done.attrs[STATUS] == COMPLETE == study.load(out).attrs[STATUS]
     assert "status:" not in study.summary_text(study.load(out))
     # resumed again with nothing to do: the archive is not rewritten
     before = out.stat().st_mtime_ns
-    study.run_study(spec, out, evaluate=_toy)
+    study.run_study(spec, out, evaluate=bowl)
     assert out.stat().st_mtime_ns == before
