@@ -104,15 +104,26 @@ def cmd_simulate(a):
         f"({cyc.duration:.6g} s, "
         f"{cyc.distance_km:.3f} km)")
     ds = _simulate_one(a, veh, cyc, params, _kept_variables(a, veh), a.out)
-    _say_rows(ds.attrs, vehicles.presentation(veh).headline)
-    say("  time per mode [s]:      " + ", ".join(
-        f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
-    # The summary is printed first (a signal during it stops the command before any
-    # file: tests/robust/test_write_signals.py), and a closed stdout does not stop the
-    # command (say): `| head -1` still writes both files
+    # The files first, then the summary: a reader that goes away (`| head -1`) or a
+    # closed stdout cannot cost the result (say), and a signal at any moment up to the
+    # last line leaves no file (tests/robust/test_write_signals.py)
     with _no_file_if_stopped() as written:
-        _write_run(ds, a.out, a.plot, written, _saver(save_netcdf, a))
+        _write_run(ds, a.out, a.plot, written, _saver(save_netcdf, a), announce=False)
+        _say_rows(ds.attrs, vehicles.presentation(veh).headline)
+        say("  time per mode [s]:      " + ", ".join(
+            f"{k[8:-2]} {ds.attrs[k]:.0f}" for k in ds.attrs if k.startswith("time_in_")))
+        _announce(written)
     return 0
+
+
+def _announce(written) -> None:
+    """``wrote <file>`` for each file written, the signals deferred: a stop inside it
+    removes the files (:func:`_no_file_if_stopped`), after it none is lost."""
+    from ..core import interrupts
+
+    for path in written:
+        say(f"wrote {path}")
+    interrupts.check()
 
 
 def _table_columns(shown):
@@ -199,7 +210,8 @@ def cmd_optimal(a):
     at = ds.attrs
     say(f"DP optimum, {a.vehicle} on {cyc.name} ({cyc.duration:.6g} s, "
         f"{at['distance_km']:.3f} km)")
-    _say_rows(at, vehicles.presentation(veh).optimum_headline)
-    with _no_file_if_stopped() as written:  # as in cmd_simulate
-        _write_run(ds, a.out, a.plot, written, _saver(save, a))
+    with _no_file_if_stopped() as written:  # as in cmd_simulate: the files first
+        _write_run(ds, a.out, a.plot, written, _saver(save, a), announce=False)
+        _say_rows(at, vehicles.presentation(veh).optimum_headline)
+        _announce(written)
     return 0

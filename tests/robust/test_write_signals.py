@@ -32,18 +32,24 @@ def compiled_model():
 
 
 def _signal_when(cmd, cwd, marker, sig, delay, preexec=None, then=()):
-    """Start ``cmd``, wait for the stdout line holding ``marker``, sleep ``delay`` s,
-    send ``sig`` (and each ``(delay, sig)`` of ``then`` after it); ``(rc, stdout,
-    stderr)``, rc ``"hung"`` if the process had not ended 60 s later."""
+    """Start ``cmd``, wait for ``marker`` (a stdout line holding it; ``None``: a
+    temporary file in ``cwd``, the write has begun), sleep ``delay`` s, send ``sig``
+    (and each ``(delay, sig)`` of ``then`` after it); ``(rc, stdout, stderr)``, rc
+    ``"hung"`` if the process had not ended 60 s later."""
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
     seen = []
-    for line in proc.stdout:
-        seen.append(line)
-        if marker in line:
-            break
-    assert seen and marker in seen[-1], (seen, proc.communicate(timeout=60))
+    if marker is None:  # (the output is a few lines: the pipe holds it meanwhile)
+        while not _temporaries(Path(cwd)) and proc.poll() is None:
+            time.sleep(0.001)
+        assert proc.poll() is None, proc.communicate(timeout=60)
+    else:
+        for line in proc.stdout:
+            seen.append(line)
+            if marker in line:
+                break
+        assert seen and marker in seen[-1], (seen, proc.communicate(timeout=60))
     time.sleep(delay)
     proc.send_signal(sig)
     for pause, more in then:
@@ -68,8 +74,9 @@ def _in_parallel(jobs):
         return list(pool.map(lambda job: job(), jobs))
 
 
-# (signal, seconds after the write began); an ECE15 run at a 0.02 s step writes 7 MB
-# in ~0.8 s on this 2-core machine: the last moment leaves a margin of 2.7x
+# (signal, seconds after the write began: its temporary file exists); an ECE15 run at a
+# 0.02 s step writes 7 MB in ~0.8 s on this 2-core machine: the last moment leaves a
+# margin of 2.7x
 MOMENTS = [(INT, 0.0), (TERM, 0.06), (INT, 0.13), (TERM, 0.21), (INT, 0.3)]
 
 
@@ -81,7 +88,7 @@ def test_simulate_stops_cleanly_at_any_moment_of_its_write(tmp_path):
                "--step", "0.02", "--out", "run.nc"]
         # three of a kind 40 ms apart (a user pressing Ctrl-C again, a supervisor
         # repeating SIGTERM): all wait for the write, the first one stops the command
-        return (k, sig, delay, folder, *_signal_when(cmd, folder, "time per mode", sig, delay,
+        return (k, sig, delay, folder, *_signal_when(cmd, folder, None, sig, delay,
                                                      then=[(0.04, sig), (0.04, sig)]))
 
     results = _in_parallel([lambda k=k, s=s, d=d: job(k, s, d)

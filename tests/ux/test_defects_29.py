@@ -31,6 +31,26 @@ def test_a_closed_stdout_never_loses_a_result(tmp_path):
     assert png.startswith(b"\x89PNG") and png.endswith(b"IEND\xaeB`\x82")
 
 
+@pytest.mark.parametrize("command", [["simulate", "--cycle", "ECE15"],
+                                     ["optimal", "--cycle", "ECE15"]])
+def test_the_files_are_written_before_the_results_are_printed(command, tmp_path):
+    # save first, then print: when the first result line reaches the reader, both files
+    # are complete (before, the summary came first and the files after it)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "fchv_dae.cli", *command, "--out", "a.nc",
+                          "--plot", "a.png"], cwd=tmp_path, env=env, text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    header = p.stdout.readline()  # (printed before the run)
+    first = p.stdout.readline()  # the first line of results
+    there = sorted(q.name for q in tmp_path.iterdir())
+    rest = p.stdout.read()  # (not communicate(): it reads past readline's buffer)
+    err = p.stderr.read()
+    assert p.wait(timeout=300) == 0, err
+    assert "ECE15" in header and "hydrogen" in first, (header, first)
+    assert there == ["a.nc", "a.png"], there
+    assert rest.splitlines()[-2:] == ["wrote a.nc", "wrote a.png"]
+
+
 @pytest.mark.parametrize("argv, needle", [
     (["inspect", "--plot", "."], "--plot '.' is an existing folder"),
     (["inspect", "--plot", "nodir/x.png"], "the folder"),
