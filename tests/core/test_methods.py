@@ -123,7 +123,9 @@ def test_compiled_integrator_gives_the_virtual_machines_numbers(tmp_path, monkey
 
 
 @needs_cc
-@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+@pytest.mark.parametrize("damage", ["garbage",
+                                    # (a second kind of damage, the same rebuild)
+                                    pytest.param("truncated", marks=pytest.mark.slow)])
 def test_a_damaged_library_is_rebuilt_not_loaded(tmp_path, damage):
     # loading a truncated shared library crashes the process (SIGBUS): the run is in a
     # child process, and the library's name carries its checksum

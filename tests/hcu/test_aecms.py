@@ -21,7 +21,8 @@ def _run(veh, cycle, **params):
         return fd.simulate(veh, cycle, params=params)
 
 
-@pytest.mark.parametrize("cycle", ["NEDC", "WLTC3b"])
+# (NEDC, 6 s: test_aecms_gap_to_the_dp_on_nedc checks its charge too)
+@pytest.mark.parametrize("cycle", [pytest.param("NEDC", marks=pytest.mark.slow), "WLTC3b"])
 def test_aecms_is_charge_sustaining(veh, cycle):
     # measured: NEDC +0.0010, WLTC 3b -0.0075. The same feedback without the demand
     # term (aecms.k_pf = 0, s0 1.6) ends WLTC 3b at -0.040 and NEDC at -0.012: the
@@ -49,6 +50,7 @@ def test_aecms_gap_to_the_dp_on_nedc(veh):
     assert doc, "the module docstring lists the NEDC gap"
     promised = float(doc.group(1))
     a = _run(veh, "NEDC").attrs
+    assert abs(a["delta_soc"]) <= 0.01  # (charge-sustaining: as on WLTC 3b below)
     dp = fd.optimal(fd.vehicles.paper_fchv(), "NEDC", soc_final=a["soc_final"]).attrs
     gap = 100 * (a["h2_consumed_g"] / dp["h2_consumed_g"] - 1)
     assert gap == pytest.approx(promised, abs=0.1)

@@ -141,7 +141,10 @@ def test_thresholds_move_the_mode_times(hcu_veh):
     assert slow["time_in_Start_s"] > fast["time_in_Start_s"] + 20.0
 
 
-@pytest.mark.parametrize("cycle", ["NEDC", "UDDS", "HWFET", "WLTC3b"])
+# (UDDS and HWFET, 11 s: the same check on two more cycles; NEDC and WLTC 3b, the
+# largest SOC swing, in the default run)
+@pytest.mark.parametrize("cycle", ["NEDC", pytest.param("UDDS", marks=pytest.mark.slow),
+                                   pytest.param("HWFET", marks=pytest.mark.slow), "WLTC3b"])
 def test_ecms_is_charge_sustaining(cycle):
     ds = _quiet_sim(fd.vehicles.paper_fchv(controller="ecms"), cycle)
     assert abs(ds.attrs["delta_soc"]) <= 0.01
@@ -258,6 +261,7 @@ def test_pmp_shoots_its_costate_to_the_target_and_meets_the_dp():
     assert once.attrs["soc_final"] == a["soc_final"]
 
 
+@pytest.mark.slow  # (8 s: two shootings; the shooting itself is tested in the default run)
 def test_pmp_jumps_its_costate_at_the_charge_limit():
     """Where the constant costate's run reaches the charge limit (here SOC_up lowered
     to 0.7005 on ECE15, the run reaches 0.7008), the costate jumps once: a lower

@@ -122,7 +122,12 @@ def _run_and_signal(tmp_path, cycle, sig, delay):
 
 @pytest.mark.parametrize("sig, delay", [(signal.SIGINT, None), (signal.SIGINT, 0.0),
                                         (signal.SIGINT, 0.7),
-                                        (signal.SIGINT, 2.0), (signal.SIGINT, 4.0),
+                                        # (the later moments, a run further on:
+                                        # the same stop as at 0.7 s)
+                                        pytest.param(signal.SIGINT, 2.0,
+                                                     marks=pytest.mark.slow),
+                                        pytest.param(signal.SIGINT, 4.0,
+                                                     marks=pytest.mark.slow),
                                         (signal.SIGTERM, 1.5)])
 def test_cli_stops_on_signal(tmp_path, sig, delay):
     cycle = _long_cycle(tmp_path)

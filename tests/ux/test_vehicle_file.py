@@ -94,18 +94,18 @@ def test_missing_file(tmp_path, capsys):
                    "vehicle name or a .toml vehicle file; see fchv vehicles)"]
 
 
-def test_file_equals_set_on_nedc(car, capsys):
+def test_file_equals_set_on_ece15(car, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        a = fd.simulate(fd.vehicles.get(str(car)), "NEDC", variables=[])
-        b = fd.simulate(fd.vehicles.paper_fchv(), "NEDC", variables=[],
+        a = fd.simulate(fd.vehicles.get(str(car)), "ECE15", variables=[])
+        b = fd.simulate(fd.vehicles.paper_fchv(), "ECE15", variables=[],
                         params=dict(s.split("=") for s in SETS))
     assert a.attrs["h2_consumed_g"] == pytest.approx(b.attrs["h2_consumed_g"], rel=1e-12)
     assert a.attrs["vehicle"] == "my_car" and a.attrs["vehicle_base"] == "paper_fchv"
     assert fd.vehicles.presentation(a) is fd.vehicles.presentation("paper_fchv")
-    assert main(["simulate", "--cycle", "NEDC", "--vehicle", str(car)]) == 0
+    assert main(["simulate", "--cycle", "ECE15", "--vehicle", str(car)]) == 0
     by_file = capsys.readouterr().out.splitlines()[1:]
-    assert main(["simulate", "--cycle", "NEDC", *[f"--set={s}" for s in SETS]]) == 0
+    assert main(["simulate", "--cycle", "ECE15", *[f"--set={s}" for s in SETS]]) == 0
     assert capsys.readouterr().out.splitlines()[1:] == by_file
     assert f"{a.attrs['h2_consumed_g']:.2f}" in by_file[0]
 

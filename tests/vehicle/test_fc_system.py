@@ -54,13 +54,26 @@ def _events(ds, name):
     return np.sort(ds.event_time.values[g == name])
 
 
+def _bag1():
+    """UDDS's first 505 s: FTP-75's first phase ("bag 1", 40 CFR 86.144), 17 stops in
+    half the cycle's time (the slow WLTC 3b case runs a whole cycle)."""
+    from fchv_dae.cycles.drivecycle import DriveCycle
+
+    u = fd.cycles.get("UDDS")
+    k = u.time <= 505.0
+    return DriveCycle("UDDS-bag1", time=u.time[k], speed=u.speed[k], grade=u.grade[k],
+                      source=u.source, description="FTP-75 phase 1: UDDS 0-505 s")
+
+
 @pytest.mark.parametrize("controller", ["hcu", "ecms", "ecms_life", "aecms", "pmp",
                                         "fc_alone"])
-@pytest.mark.parametrize("cycle", ["UDDS", "WLTC3b"])
+# (WLTC 3b: the same limits on a second cycle, 30 s of runs; UDDS in the default run)
+@pytest.mark.parametrize("cycle", ["UDDS", pytest.param("WLTC3b", marks=pytest.mark.slow)])
 def test_every_controller_inherits_the_slew_limit_and_the_minimum_times(controller, cycle):
     # PMP at its default costate, without the shooting (~40-80 runs of the cycle): the
     # limits sit between any costate's request and the converter
-    ds = _run(controller, cycle, params={"pmp.shoot": 0.0} if controller == "pmp" else None)
+    ds = _run(controller, _bag1() if cycle == "UDDS" else cycle,
+              params={"pmp.shoot": 0.0} if controller == "pmp" else None)
     slew = 0.1 * 14985.0  # the default: 10 % of the stack's 14.985 kW per second
     # the command's rate, at the output points and between them (1 s apart)
     rate = np.abs(ds["fc_ops.p_rate"].values)
