@@ -11,6 +11,7 @@ import numpy as np
 from ...errors import TerminalEventError
 from ...log import solver_output
 from .. import interrupts
+from . import trace
 
 
 class _EventsMixin:
@@ -112,6 +113,7 @@ class _EventsMixin:
                             t0 + a, d, xa, zza, p, u_at(t0 + a), du)
             hi, xhi, zzhi, ghi = b, xb, zzb, gb_all
         fired = list(self._crossed(g0, ghi, en))
+        trace.note("located", t0 + hi, fired)
         return t0 + hi, xhi, zzhi, fired, ghi
 
     def _fire_round(self, fired, te, x, zz, g, en, p, d, u, du, log):
@@ -150,6 +152,7 @@ class _EventsMixin:
             x_new[xc] = xk[xc]
         if self.assign_fun is not None:
             d_new = self._assign(d_new, p)[0]
+        trace.note("round", te, fired)
         for k in fired:
             log.append(self._log_entry(te, self.event_names[k], d, d_new))
             if self.terminal[k]:
@@ -213,7 +216,10 @@ class _EventsMixin:
     def _log_fired(self, log, te, fired, d_old, d_new) -> None:
         """The log entries of a compiled kink's events (``fired``: one 0/1 entry per
         event), in event order as :meth:`_fire` writes them."""
-        for e in np.flatnonzero(fired):
+        on = np.flatnonzero(fired)
+        if on.size:
+            trace.note("round", te, on)
+        for e in on:
             log.append(self._log_entry(te, self.event_names[e], d_old, d_new))
 
     @functools.cached_property

@@ -10,6 +10,7 @@ import sympy as sp
 from ...errors import ParameterError, SimulationError
 from .. import interrupts
 from ..results import make_dataset
+from . import trace
 from .options import KINK_RUN
 
 
@@ -245,6 +246,10 @@ class _LoopMixin:
         self._idas_outputs(rec, rows, rec_t, p)
         if progress is not None:
             progress(tf - t0, tf - t0)
+        if trace.active() is not None:  # (a sensitivity pass replays this run)
+            trace.capture(times=np.array(rec_t), rec=rec[:, :len(rec_t)].copy(), rows=rows,
+                          p=p, log=log, edges=edges, UA=UA, DU=DU, attrs=attrs or {},
+                          variables=variables, arrange=arrange)
         return make_dataset(self, np.array(rec_t), rec[:, :len(rec_t)], p, log, o,
                             attrs or {}, variables, arrange)
 

@@ -370,7 +370,7 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
     _PLUGINS = ("_integrators", "_steppers", "_integrator_noic", "_grid_guards", "_gc",
                 "_actions", "_assign", "_init_newton", "_init_kinsol", "_out_maps", "_settle",
                 "_kinks", "_kink", "_kink_fun", "_events", "_events_fun", "_library_tried",
-                "_library_lock")
+                "_library_lock", "_sens_jacobians", "_sens_forward")
 
     def outputs_at(self, X, ZZ, p, D, U, DU, T, n: int) -> np.ndarray:
         """The outputs (rows: :attr:`out_names`) at the columns of ``X, ZZ, D, U, DU, T``
@@ -407,6 +407,16 @@ class CompiledModel(_ParametersMixin, _DiagnosticsMixin, _FunctionsMixin, _Steps
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._make_solvers()
+
+    def sensitivities(self, t, wrt, params: dict | None = None, inputs: dict | None = None,
+                      margin: float = 1e-3, variables=None):
+        """Simulate like :meth:`simulate` and return ``(ds, tangents)``: the Dataset and
+        the run's forward sensitivities to the parameters ``wrt`` through its events
+        (:class:`~fchv_dae.core.solver.sensitivity.Tangents`; how, and what its flags
+        mean: :mod:`fchv_dae.core.solver.sensitivity`)."""
+        from .sensitivity import run_tangents
+
+        return run_tangents(self, t, params, inputs, wrt, margin=margin, variables=variables)
 
     # ------------------------------------------------------------------
     def simulate(self, t, params: dict | None = None, inputs: dict | None = None,
