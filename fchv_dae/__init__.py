@@ -17,12 +17,12 @@ import types
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "plot", "simulate",
-           "study", "vehicles"]
+__all__ = ["__version__", "cycles", "errors", "inspect", "optimal", "plot", "sensitivity",
+           "simulate", "study", "vehicles"]
 
 #: package attributes that are functions of a submodule (imported on first use)
 _FUNCTIONS = {"simulate": ("simulation", "simulate"), "optimal": ("optimal", "optimal"),
-              "plot": ("plot", "plot")}
+              "plot": ("plot", "plot"), "sensitivity": ("sensitivities", "sensitivity")}
 
 
 def __getattr__(name: str):

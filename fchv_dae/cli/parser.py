@@ -16,6 +16,7 @@ from .commands import (
     cmd_vehicles,
 )
 from .run import cmd_optimal, cmd_simulate
+from .sensitivity import cmd_sensitivity
 
 
 class _Parser(argparse.ArgumentParser):
@@ -102,6 +103,24 @@ def build_parser():
     o.add_argument("--min-on-off", action="store_true", help="enforce the minimum on and off "
                    "times (a vehicle with the fuel-cell system; a timer state)")
     o.set_defaults(func=cmd_optimal)
+    se = sub.add_parser("sensitivity", help="exact derivatives of a metric with respect to "
+                        "the parameters, through the run's events, sorted by elasticity")
+    se.add_argument("--cycle", default="NEDC", help="cycle name or CSV path (default NEDC)")
+    se.add_argument("--vehicle", help="vehicle name (see fchv vehicles)")
+    se.add_argument("--controller", help="energy-management controller (see fchv controllers)")
+    se.add_argument("--params", metavar="NAMES", help="comma-separated parameter paths "
+                    "(default: every free parameter, fchv params)")
+    se.add_argument("--metric", default="h2_consumed_g",
+                    help="the metric reported (default h2_consumed_g; the file holds all)")
+    se.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
+    se.add_argument("--margin", type=float, default=1e-3, help="relative parameter change the "
+                    "flags ask about (default 0.001)")
+    se.add_argument("--top", type=int, help="print only the largest N")
+    se.add_argument("--out", help="netCDF path of every metric's derivatives")
+    se.add_argument("--plot", help="bar chart of the elasticities (PNG, PDF, SVG, ...)")
+    se.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"],
+                    help="speed unit of a CSV cycle whose header does not state it")
+    se.set_defaults(func=cmd_sensitivity)
     pl = sub.add_parser("plot", help="figure of saved runs (simulate or optimal .nc files; "
                         "several are overlaid)")
     pl.add_argument("runs", nargs="+", metavar="RUN.nc", help="saved simulation or DP result")

@@ -478,5 +478,16 @@ def _forward(model, k):
         if model.options.method == "idas":
             o["calc_ic"] = False  # (the replay hands it consistent unknowns)
         integ = ca.integrator("sens", model.options.method, model._dae, 0.0, 1.0, o)
-        F = cache[k] = integ.forward(k)
+        F = integ.forward(k)
+        if model.options.jit and model._cache_key and model.options.method == "rosenbrock":
+            # compiled to C beside the model's cache entry, as the run's own integrators
+            # (paper vehicle, 7 directions: NEDC's replay 6.7 -> 2.8 s, UDDS's 18.4 ->
+            # 5.3 s; the library is built once per number of directions, ~13 s)
+            from .cache import cache_dir
+            from .codegen import compiled_library
+
+            built = compiled_library([(F.name(), lambda: F)], cache_dir(),
+                                     f"{model._cache_key}-sens{k}")[0]
+            F = built if built is not None else F
+        cache[k] = F
     return F

@@ -1,0 +1,97 @@
+"""The paper vehicle's exact d(hydrogen)/d(parameter) against central finite
+differences (issue #31): body mass, frontal area (the drag area's), the stack's cell
+count as a continuous parameter, the HCU's three thresholds and the battery's initial
+SOC, on NEDC and UDDS.
+
+The finite differences use a relative step of 1e-3: the step study (docs/sensitivity.md)
+shows the plateau between 1e-3 and 1e-4, where they agree with the exact values to
+1e-7..4e-5 (NEDC) and 2e-6..4e-5 (UDDS); at 1e-2 a step moves events (the initial
+SOC's difference is 7 % off) and below 1e-5 the runs' own error (hydrogen converged to
+~1e-7 relative) dominates. Tolerance: 1e-3 relative (the issue's), plus an absolute
+floor for a derivative that is zero (P_th, never crossed on these cycles): the
+difference quotient's noise, 1e-7 of the hydrogen over the step."""
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+
+import fchv_dae as fd
+from fchv_dae.core import cached_model
+from fchv_dae.simulation import vehicle_options
+
+NAMES = ["body.mass", "body.area", "stack.n_cells", "hcu.ap_threshold", "hcu.v_threshold",
+         "hcu.p_threshold", "battery.soc0"]
+STEP = 1e-3
+
+
+@pytest.fixture(scope="module")
+def veh():
+    v = fd.vehicles.paper_fchv()
+    m = cached_model(v, vehicle_options(v))
+    # the cell count as a continuous parameter for the difference quotients
+    info = m.info["stack.n_cells"]
+    m.info["stack.n_cells"] = dataclasses.replace(info, integer=False)
+    yield v
+    m.info["stack.n_cells"] = info
+
+
+def _metrics(veh, cycle, params):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fd.simulate(veh, cycle, params=params, variables=[]).attrs
+
+
+@pytest.mark.parametrize("cycle", ["NEDC", "UDDS"])
+def test_hydrogen_derivatives_agree_with_central_differences(veh, cycle):
+    s = fd.sensitivity(veh, cycle, NAMES)
+    h2 = float(s.metric_value.sel(metric="h2_consumed_g"))
+    assert h2 == pytest.approx(_metrics(veh, cycle, {})["h2_consumed_g"], rel=1e-12)
+    for n in NAMES:
+        v = float(s.value.sel(parameter=n))
+        h = STEP * abs(v)
+        up, down = _metrics(veh, cycle, {n: v + h}), _metrics(veh, cycle, {n: v - h})
+        for metric in ("h2_consumed_g", "soc_final") if n == "battery.soc0" else (
+                "h2_consumed_g",):
+            fd_ = (up[metric] - down[metric]) / (2 * h)
+            exact = float(s.derivative.sel(parameter=n, metric=metric))
+            floor = 1e-7 * abs(up[metric]) / h
+            assert abs(exact - fd_) <= 1e-3 * abs(exact) + floor, (n, metric, exact, fd_)
+    # the heaviest mass costs hydrogen, the initial SOC saves it: signs a user expects
+    d = s.derivative.sel(metric="h2_consumed_g")
+    assert float(d.sel(parameter="body.mass")) > 0 > float(d.sel(parameter="battery.soc0"))
+    # the other metrics come with it: the final SOC rises with the initial one (less
+    # than one for one: the controller recovers part of the difference)
+    assert 0 < float(s.derivative.sel(parameter="battery.soc0", metric="soc_final")) < 1
+
+
+def test_every_free_parameter_and_the_report(veh, tmp_path, capsys):
+    from fchv_dae.cli import main
+
+    out, png = tmp_path / "s.nc", tmp_path / "s.png"
+    assert main(["sensitivity", "--cycle", "ECE15", "--top", "5", "--out", str(out),
+                 "--plot", str(png)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("d(h2_consumed_g)/d(parameter) on ECE15")
+    assert lines[-2:] == [f"wrote {out}", f"wrote {png}"]
+    s = fd.core.load_netcdf(out)
+    free = fd.sensitivities.free_parameters(veh)
+    assert list(s.parameter.values) == free and len(free) > 60
+    # the rows: the five largest |elasticity| of the hydrogen, largest first
+    el = np.abs(s.elasticity.sel(metric="h2_consumed_g").values)
+    top = [free[i] for i in np.argsort(-np.nan_to_num(el, nan=-1.0), kind="stable")[:5]]
+    assert [ln.split()[0] for ln in lines[2:7]] == top
+    assert np.all(np.diff(el[[free.index(n) for n in top]]) <= 0)
+    assert png.read_bytes().startswith(b"\x89PNG")
+
+
+def test_unknown_and_derived_parameters_are_one_line_errors(veh, capsys):
+    from fchv_dae.cli import main
+
+    assert main(["sensitivity", "--cycle", "ECE15", "--params", "body.mas"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown parameter(s) ['body.mas']" in err[0]
+    assert main(["sensitivity", "--cycle", "ECE15", "--params", "driver.m_est"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'driver.m_est' is computed from other parameters" in err[0]
