@@ -47,6 +47,26 @@ def simulate_metrics(params: dict, cycle: str, vehicle: str, controller: str | N
     return {k: float(v) for k, v in ds.attrs.items() if isinstance(v, numbers.Real)}
 
 
+def simulate_metrics_and_gradients(params: dict, cycle: str, vehicle: str,
+                                   controller: str | None, wrt: tuple[str, ...] = (),
+                                   wanted: tuple[str, ...] = ()) -> dict:
+    """The evaluator of a gradient study (``kind = "direct"``, ``gradient = "exact"``):
+    the metrics of one run and, for each metric of ``wanted``, its exact derivative with
+    respect to each parameter of ``wrt`` (:func:`fchv_dae.sensitivity`) as the metric
+    ``d__<metric>__<i>`` (``i``: the parameter's position in ``wrt``)."""
+    import fchv_dae
+
+    s = fchv_dae.sensitivity(vehicle_model(vehicle, controller), fchv_dae.cycles.get(cycle),
+                             list(wrt), params=params)
+    out = {str(m): float(v) for m, v in zip(s.metric.values, s.metric_value.values,
+                                            strict=True)}
+    d = s.derivative
+    for m in wanted:
+        for i in range(len(wrt)):
+            out[f"d__{m}__{i}"] = float(d.values[i, list(s.metric.values).index(m)])
+    return out
+
+
 def evaluate_one(evaluate: Callable, params: dict, cycle: str, vehicle: str,
                  controller: str | None) -> tuple[str, str, dict, float]:
     """Run one evaluation in a worker: ``(status, message, metrics, elapsed_s)``; an

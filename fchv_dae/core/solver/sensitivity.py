@@ -71,6 +71,7 @@ from ...log import solver_output
 from .. import interrupts
 from ..results import make_dataset
 from . import trace as _trace
+from .buffered import _Buffered
 
 
 @dataclass
@@ -162,9 +163,7 @@ class _Replay:
         return out
 
     def _blocks(self, f, x, z, d, u, du, t):
-        b = [np.array(v) for v in f(x, z, self.run.p, d, u, du, t)]
-        b[4] = b[4].ravel()
-        return b
+        return f(x, z, self.run.p, d, u, du, [t])
 
     def _z_tangent(self, x, z, d, u, du, t, X, D, T, with_p=True):
         """The implicit unknowns' tangent on the algebraic manifold."""
@@ -205,7 +204,7 @@ class _Replay:
         # solved, the initial assignments; then the rounds the trace has at t0
         t0 = float(times[0])
         x = np.array(m.start_fun(p)).ravel()
-        X = np.array(self.J.start(p))[:, self.index]
+        X = self.J.start(p)[0][:, self.index]
         d = np.array([m.discretes[n] for n in m.d_names], dtype=float)
         D, T, s = np.zeros((nd, k)), np.zeros(k), 0
         u, du = self._u(0, t0)
@@ -292,14 +291,12 @@ class _Replay:
         P = np.concatenate([self.run.p, d, u, du, [t0, h]])
         seed_p = np.concatenate([self.E, D, du[:, None] * T[None, :], np.zeros((len(du), k)),
                                  T[None, :], -T[None, :]])
-        args = dict(x0=x / sc, p=P, fwd_x0=X / sc[:, None], fwd_p=seed_p)
-        if m.z_names:
-            args.update(z0=z / zc, fwd_z0=Z / zc[:, None])
         with solver_output():
             try:
                 xf = m._integrate(x, z, self.run.p, d, u, du, t0, h,
                                   u + du * h, t0 + h)
-                out = self.fwd(**args)
+                fx, fz = self.fwd(x / sc, z / zc if m.z_names else z, P, X / sc[:, None],
+                                  Z / zc[:, None] if m.z_names else Z, seed_p)
             except RuntimeError as exc:
                 interrupts.check_failure(exc)
                 raise SimulationError(f"sensitivities: the forward integration failed on "
@@ -308,9 +305,8 @@ class _Replay:
         interrupts.check()
         self.calls += 1
         x1, z1 = xf[0], xf[1]
-        X1 = np.array(out["fwd_xf"]).reshape(len(x), k) * sc[:, None]
-        Z1 = (np.array(out["fwd_zf"]).reshape(len(z), k) * zc[:, None] if m.z_names
-              else np.zeros((0, k)))
+        X1 = fx * sc[:, None]
+        Z1 = fz * zc[:, None] if m.z_names else np.zeros((0, k))
         return x1, z1, X1, Z1
 
     # -- a located event's time
@@ -415,7 +411,7 @@ class _Replay:
     def _assign(self, d, D):
         m, p = self.m, self.run.p
         d2 = np.array(m._assign(d, p)[0]).ravel()
-        jd, jp = (np.array(b) for b in self.J.assign(d, p))
+        jd, jp = self.J.assign(d, p)
         return d2, jd @ D + jp[:, self.index]
 
 
@@ -446,31 +442,52 @@ def _jacobians(model):
         return [*parts, ca.densify(ca.vec(jt))]
 
     J = SimpleNamespace()
-    J.alg = ca.Function("sens_alg", args, blocks(model.alg_fun(*args))) if nz else None
-    J.guard = (ca.Function("sens_guard", args, blocks(model.guard_fun(*args)))
+    J.alg = _Matrices(ca.Function("sens_alg", args, blocks(model.alg_fun(*args))), (4,)) if nz \
+        else None
+    J.guard = (_Matrices(ca.Function("sens_guard", args, blocks(model.guard_fun(*args))), (4,))
                if model.event_names else None)
     J.act, J.sets = [], []
     dsym = {n: k for k, n in enumerate(model.d_names)}
     xsym = {n: k for k, n in enumerate(model.x_names)}
     for e, f in zip(model.flat.events, model.action_funs, strict=True):
         dn, xn = f(*args)
-        J.act.append((ca.Function("sens_act_d", args, blocks(dn)),
-                      ca.Function("sens_act_x", args, blocks(xn))))
+        J.act.append((_Matrices(ca.Function("sens_act_d", args, blocks(dn)), (4,)),
+                      _Matrices(ca.Function("sens_act_x", args, blocks(xn)), (4,))))
         J.sets.append((np.array(sorted(dsym[str(s)] for s in e.actions), dtype=int),
                        np.array(sorted(xsym[str(s)] for s in e.reinit), dtype=int)))
     if model.assign_fun is not None:
         a = model.assign_fun(d, p)
-        J.assign = ca.Function("sens_assign", [d, p], [ca.densify(ca.jacobian(a, d)),
-                                                      ca.densify(ca.jacobian(a, p))])
-    J.start = ca.Function("sens_start", [p], [ca.densify(ca.jacobian(model.start_fun(p), p))])
+        J.assign = _Matrices(ca.Function("sens_assign", [d, p],
+                                         [ca.densify(ca.jacobian(a, d)),
+                                          ca.densify(ca.jacobian(a, p))]))
+    J.start = _Matrices(ca.Function("sens_start", [p],
+                                    [ca.densify(ca.jacobian(model.start_fun(p), p))]))
     del sp
     model.__dict__["_sens_jacobians"] = J
     return J
 
 
+class _Matrices:
+    """A CasADi Function through its buffers (:class:`.buffered._Buffered`: ~1 us a call
+    instead of ~40 us and a conversion per output), its outputs as numpy matrices of
+    their shapes (those of ``vectors``: 1-D arrays)."""
+
+    def __init__(self, f: ca.Function, vectors=()):
+        self.f = _Buffered(f)
+        self.shapes = [(f.size1_out(i),) if i in vectors else f.size_out(i)
+                       for i in range(f.n_out())]
+
+    def __call__(self, *args):
+        args = [np.ravel(a, order="F") for a in args]  # (column-major, as CasADi's)
+        return [v.reshape(sh, order="F") for v, sh in zip(self.f(*args), self.shapes,
+                                                            strict=True)]
+
+
 def _forward(model, k):
     """The forward derivative in ``k`` directions of one integrator call over a scaled
-    interval (the model's method and tolerances; built once per model and ``k``)."""
+    interval (the model's method and tolerances; built once per model and ``k``):
+    ``(xs0, zs0, P, dxs0, dzs0, dP) -> (dxs1, dzs1)``, compiled to C where the model's
+    own integrators are."""
     cache = model.__dict__.setdefault("_sens_forward", {})
     F = cache.get(k)
     if F is None:
@@ -478,7 +495,18 @@ def _forward(model, k):
         if model.options.method == "idas":
             o["calc_ic"] = False  # (the replay hands it consistent unknowns)
         integ = ca.integrator("sens", model.options.method, model._dae, 0.0, 1.0, o)
-        F = integ.forward(k)
+        fwd = integ.forward(k)
+        nx, nz = len(model.x_names), len(model.z_names)
+        nP = model._dae["p"].numel()
+        x0, z0, P = ca.MX.sym("x0", nx), ca.MX.sym("z0", nz), ca.MX.sym("p", nP)
+        fx, fz, fp = ca.MX.sym("fx", nx, k), ca.MX.sym("fz", nz, k), ca.MX.sym("fp", nP, k)
+        args = dict(x0=x0, p=P, fwd_x0=fx, fwd_p=fp)
+        if nz:
+            args.update(z0=z0, fwd_z0=fz)
+        r = fwd(**args)
+        F = ca.Function(f"sens_fwd{k}", [x0, z0, P, fx, fz, fp],
+                        [ca.densify(r["fwd_xf"]), ca.densify(r["fwd_zf"]) if nz
+                         else ca.MX(0, k)])
         if model.options.jit and model._cache_key and model.options.method == "rosenbrock":
             # compiled to C beside the model's cache entry, as the run's own integrators
             # (paper vehicle, 7 directions: NEDC's replay 6.7 -> 2.8 s, UDDS's 18.4 ->
@@ -486,8 +514,8 @@ def _forward(model, k):
             from .cache import cache_dir
             from .codegen import compiled_library
 
-            built = compiled_library([(F.name(), lambda: F)], cache_dir(),
-                                     f"{model._cache_key}-sens{k}")[0]
+            built = compiled_library([(F.name(), lambda F=F: F)], cache_dir(),
+                                     f"{model._cache_key}-sensf{k}")[0]
             F = built if built is not None else F
-        cache[k] = F
-    return F
+        cache[k] = _Matrices(F)
+    return cache[k]
