@@ -52,13 +52,13 @@ CHUNK = 16
 
 
 def free_parameters(vehicle) -> list[str]:
-    """The parameters a user can set (``fchv params`` without the derived ones)."""
+    """The parameters a user can set (``fchv params`` without the derived ones and
+    the physical constants)."""
     from .simulation import vehicle_options
 
     model = cached_model(vehicle, vehicle_options(vehicle))
     derived = set(getattr(model, "derived_names", ()))
-    return [n for n in model.p_names if n not in derived
-            and getattr(model.info[n], "kind", "parameter") == "parameter"]
+    return [n for n in model.p_names if n not in derived and not model.info[n].constant]
 
 
 def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
@@ -91,6 +91,10 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
     if bad:
         raise ParameterError(f"sensitivities: {bad[0]!r} is computed from other parameters "
                              "(derived); differentiate with respect to those instead")
+    const = [n for n in names if n in model.info and model.info[n].constant]
+    if const:
+        raise ParameterError(f"sensitivities: {const[0]!r} is a physical constant; "
+                             "differentiate with respect to a parameter (fchv params)")
     p, pv = check_params(model, params, vehicle)
     tuned = {}
     tune = getattr(vehicle, "tune_to_cycle", None)

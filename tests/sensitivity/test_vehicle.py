@@ -95,3 +95,6 @@ def test_unknown_and_derived_parameters_are_one_line_errors(veh, capsys):
     assert main(["sensitivity", "--cycle", "ECE15", "--params", "driver.m_est"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'driver.m_est' is computed from other parameters" in err[0]
+    assert main(["sensitivity", "--cycle", "ECE15", "--params", "stack.h_P"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'stack.h_P' is a physical constant" in err[0]
