@@ -40,7 +40,7 @@ def main() -> None:
             fd.simulate(veh, cyc, variables=[])
             t_run.append(time.perf_counter() - t0)
         run = statistics.median(t_run)
-        for k in (1, 2, 4, 7, 16):
+        for k in (1, 2, 4, 8, 16):
             fd.sensitivity(veh, cyc, names[:k])  # (builds the replay's library for k)
             ts = []
             for _ in range(a.runs):

@@ -46,9 +46,10 @@ from .metrics import compute_metrics
 #: difference (choice: the moved runs are linear in it, the metrics smooth; at 1e-7
 #: the second-order term is ~1e-14 of a metric and the rounding ~1e-9 of a derivative)
 METRIC_STEP = 1e-7
-#: directions per replay (choice: the forward function grows with them; 16 directions
-#: of the paper vehicle build in ~1 s, and every parameter is 8 replays of one run)
-CHUNK = 16
+#: parameters per replay (the widest of the replay's compiled widths,
+#: :data:`fchv_dae.core.solver.sensitivity.WIDTHS`; every free parameter of the paper
+#: vehicle, 100, is 13 replays of one run)
+CHUNK = 8
 
 
 def free_parameters(vehicle) -> list[str]:

@@ -110,8 +110,8 @@ def build_parser():
     se.add_argument("--controller", help="energy-management controller (see fchv controllers)")
     se.add_argument("--params", metavar="NAMES", help="comma-separated parameter paths "
                     "(default: every free parameter, fchv params)")
-    se.add_argument("--metric", default="h2_consumed_g",
-                    help="the metric reported (default h2_consumed_g; the file holds all)")
+    se.add_argument("--metric", help="the metric reported (default: the vehicle's fuel "
+                    "consumed; the file holds every metric)")
     se.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     se.add_argument("--margin", type=float, default=1e-3, help="relative parameter change the "
                     "flags ask about (default 0.001)")

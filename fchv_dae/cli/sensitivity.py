@@ -76,6 +76,11 @@ def cmd_sensitivity(a):
     cyc = _cycle(a.cycle, a.speed_unit)
     wrt = [p.strip() for p in a.params.split(",") if p.strip()] if a.params else None
     s = sensitivity(veh, cyc, wrt, params=_parse_set(a.set), margin=a.margin)
+    if a.metric is None:  # the fuel the vehicle's presentation declares
+        from .. import vehicles
+
+        fuel = vehicles.presentation(veh).fuel
+        a.metric = f"{fuel.key}_consumed_g" if fuel is not None else str(s.metric.values[0])
     lines = report_lines(s, a.metric, a.top)  # (checks --metric before any file)
     with _no_file_if_stopped() as written:
         if a.out:

@@ -43,7 +43,8 @@ def _metrics(veh, cycle, params):
         return fd.simulate(veh, cycle, params=params, variables=[]).attrs
 
 
-@pytest.mark.parametrize("cycle", ["NEDC", "UDDS"])
+# (UDDS, 10 s: the same check on the second cycle)
+@pytest.mark.parametrize("cycle", ["NEDC", pytest.param("UDDS", marks=pytest.mark.slow)])
 def test_hydrogen_derivatives_agree_with_central_differences(veh, cycle):
     s = fd.sensitivity(veh, cycle, NAMES)
     h2 = float(s.metric_value.sel(metric="h2_consumed_g"))
@@ -66,24 +67,44 @@ def test_hydrogen_derivatives_agree_with_central_differences(veh, cycle):
     assert 0 < float(s.derivative.sel(parameter="battery.soc0", metric="soc_final")) < 1
 
 
-def test_every_free_parameter_and_the_report(veh, tmp_path, capsys):
+def test_the_report_and_its_files(veh, tmp_path, capsys):
     from fchv_dae.cli import main
 
     out, png = tmp_path / "s.nc", tmp_path / "s.png"
-    assert main(["sensitivity", "--cycle", "ECE15", "--top", "5", "--out", str(out),
-                 "--plot", str(png)]) == 0
+    assert main(["sensitivity", "--cycle", "ECE15", "--params", ",".join(NAMES), "--top", "5",
+                 "--out", str(out), "--plot", str(png)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("d(h2_consumed_g)/d(parameter) on ECE15")
     assert lines[-2:] == [f"wrote {out}", f"wrote {png}"]
     s = fd.core.load_netcdf(out)
-    free = fd.sensitivities.free_parameters(veh)
-    assert list(s.parameter.values) == free and len(free) > 60
+    assert list(s.parameter.values) == NAMES
     # the rows: the five largest |elasticity| of the hydrogen, largest first
     el = np.abs(s.elasticity.sel(metric="h2_consumed_g").values)
-    top = [free[i] for i in np.argsort(-np.nan_to_num(el, nan=-1.0), kind="stable")[:5]]
+    top = [NAMES[i] for i in np.argsort(-np.nan_to_num(el, nan=-1.0), kind="stable")[:5]]
     assert [ln.split()[0] for ln in lines[2:7]] == top
-    assert np.all(np.diff(el[[free.index(n) for n in top]]) <= 0)
+    assert np.all(np.diff(el[[NAMES.index(n) for n in top]]) <= 0)
     assert png.read_bytes().startswith(b"\x89PNG")
+
+
+def test_the_free_parameters_are_the_settable_ones(veh):
+    from fchv_dae.core import cached_model
+    from fchv_dae.simulation import vehicle_options
+
+    m = cached_model(veh, vehicle_options(veh))
+    free = fd.sensitivities.free_parameters(veh)
+    assert set(NAMES) <= set(free)
+    assert not [n for n in free if m.info[n].constant or n in m.derived_names]
+    assert len(free) == len(m.p_names) - sum(m.info[n].constant for n in m.p_names)
+
+
+def test_every_free_parameter_by_default(veh, capsys):
+    from fchv_dae.cli import main
+
+    assert main(["sensitivity", "--cycle", "ECE15"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    free = fd.sensitivities.free_parameters(veh)
+    assert f"{len(free)} parameters" in lines[0]
+    assert {ln.split()[0] for ln in lines[2:2 + len(free)]} == set(free)
 
 
 def test_unknown_and_derived_parameters_are_one_line_errors(veh, capsys):

@@ -137,25 +137,27 @@ class _Replay:
 
     def __init__(self, model, run, rounds, index, margin):
         self.m, self.run, self.rounds = model, run, rounds
-        self.k = len(index)
+        self.n = len(index)  # the parameters asked for; the replay carries k >= n
+        self.k = _width(self.n)  # directions (the others zero: one compiled width)
         self.index = index
         self.margin = margin
         self.E = np.zeros((len(model.p_names), self.k))
-        self.E[index, np.arange(self.k)] = 1.0
+        self.E[index, np.arange(self.n)] = 1.0
         self.J = _jacobians(model)
         self.fwd = _forward(model, self.k)
         self.flags: list[list[str]] = [[] for _ in range(self.k)]
         self.near: dict = {}  # (parameter, guard) -> [closest gap, its time, points]
         self.calls = 0
         p = run.p
-        self.scale = np.maximum(np.abs(p[index]), 1e-12)
+        self.scale = np.ones(self.k)
+        self.scale[:self.n] = np.maximum(np.abs(p[index]), 1e-12)
 
     # -- tangents of a function's value: f_x X + f_z Z + f_p + f_d D + f_t T
     def _total(self, blocks, X, Z, D, T, with_p=True):
         jx, jz, jp, jd, jt = blocks
         out = jx @ X + jt[:, None] * T[None, :]
         if with_p:
-            out = out + jp[:, self.index]
+            out = out + jp @ self.E
         if Z.size:
             out = out + jz @ Z
         if D.size:
@@ -204,7 +206,7 @@ class _Replay:
         # solved, the initial assignments; then the rounds the trace has at t0
         t0 = float(times[0])
         x = np.array(m.start_fun(p)).ravel()
-        X = self.J.start(p)[0][:, self.index]
+        X = self.J.start(p)[0] @ self.E
         d = np.array([m.discretes[n] for n in m.d_names], dtype=float)
         D, T, s = np.zeros((nd, k)), np.zeros(k), 0
         u, du = self._u(0, t0)
@@ -252,10 +254,11 @@ class _Replay:
                                   f"and {j} of {len(times)} output times (a bug: please "
                                   "report it with the model)")
         self._near_flags()
-        return Tangents(list(names), self.index, r, d_rec, self.d_ev,
-                        [list(dict.fromkeys(f)) for f in self.flags],
+        n = self.n
+        return Tangents(list(names), self.index, r, d_rec[:, :, :n].copy(), self.d_ev[:, :n],
+                        [list(dict.fromkeys(f)) for f in self.flags[:n]],
                         {"intervals": len(stops) - 1, "forward_calls": self.calls,
-                         "parameters": k})
+                         "parameters": n, "directions": k})
 
     def _events_at(self, tn, s, x, z, d, X, Z, D, T):
         """The trace's rounds at ``tn`` (``s``: the segment integrated up to it)."""
@@ -412,10 +415,25 @@ class _Replay:
         m, p = self.m, self.run.p
         d2 = np.array(m._assign(d, p)[0]).ravel()
         jd, jp = self.J.assign(d, p)
-        return d2, jd @ D + jp[:, self.index]
+        return d2, jd @ D + jp @ self.E
 
 
 # ------------------------------------------------------------------ the functions
+#: the numbers of directions the replay's forward function is built for; a replay of n
+#: parameters carries the smallest width >= n (the other directions zero), more than the
+#: largest in multiples of it. Choice: one width of 8, one compiled function per model
+#: (the paper vehicle's forward function builds and compiles in 7 s at 4 directions,
+#: 12 s at 8, 29 s at 16; its NEDC replay costs 1.5 s at 4, 1.8 s at 7, 2.1 s at 16)
+WIDTHS = (8,)
+
+
+def _width(n: int) -> int:
+    for w in WIDTHS:
+        if n <= w:
+            return w
+    return WIDTHS[-1] * -(-n // WIDTHS[-1])
+
+
 def _jacobians(model):
     """The Jacobian blocks ``(f_x, f_z, f_p, f_d, f_t)`` of the algebraic residual, the
     guards and each event's actions, of the assignments and the start values; built
@@ -510,8 +528,8 @@ def _forward(model, k):
         if model.options.jit and model._cache_key and model.options.method == "rosenbrock":
             # compiled to C beside the model's cache entry, as the run's own integrators
             # (paper vehicle, 7 directions: NEDC's replay 6.7 -> 2.8 s, UDDS's 18.4 ->
-            # 5.3 s; the library is built once per number of directions, ~13 s)
-            from .cache import cache_dir
+            # 5.3 s, before the calls went through buffers; see WIDTHS)
+            from ..cache_folder import cache_dir
             from .codegen import compiled_library
 
             built = compiled_library([(F.name(), lambda F=F: F)], cache_dir(),
