@@ -175,7 +175,7 @@ def store(key: str, model) -> None:
         entries = sorted(folder.glob("*.pkl"), key=lambda f: f.stat().st_mtime)
         for old in entries[:-keep()]:
             old.unlink(missing_ok=True)
-            for lib in folder.glob(f"{old.stem}-*.so"):  # its compiled integrators
-                lib.unlink(missing_ok=True)
+            for lib in [*folder.glob(f"{old.stem}-*.so"), *folder.glob(f"{old.stem}-*.lock")]:
+                lib.unlink(missing_ok=True)  # its compiled functions and their locks
     except Exception:  # noqa: BLE001 - a cache is an optimisation, never an error
         return

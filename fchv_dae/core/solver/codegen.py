@@ -61,6 +61,11 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
+#: seconds a process waits for another that compiles the same library (then it compiles
+#: on its own; choice: twice the longest compile measured, 29 s)
+LOCK_WAIT = 60.0
+
+
 def compiled_library(funcs: list[tuple[str, Callable[[], ca.Function]]], folder: Path | None,
                      tag: str) -> list[ca.Function | None]:
     """The Functions ``build()`` (named ``name``) as compiled C, in one library: loaded
@@ -69,6 +74,23 @@ def compiled_library(funcs: list[tuple[str, Callable[[], ca.Function]]], folder:
     Their common parts are generated and compiled once (the paper vehicle's five
     integrators at ``-O2``: one C source of 355 kB, compiled in 1.7-2.4 s, against five
     of 125 kB in 1.5 s each). All None when it cannot be compiled."""
+    if folder is None:
+        return _load_or_compile(funcs, folder, tag)
+    # one process compiles a library, the others that need it at the same moment (a
+    # study's workers on first use) wait and load it: the paper vehicle's sensitivity
+    # library took 12 s of each of two workers before
+    from filelock import FileLock, Timeout
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with FileLock(str(folder / f"{tag}.lock"), timeout=LOCK_WAIT):
+            return _load_or_compile(funcs, folder, tag)
+    except (OSError, Timeout) as exc:  # (no lock to be had: compile alone, as before)
+        solver_logger.debug("no lock on %s (%s); compiled without it", tag, exc)
+        return _load_or_compile(funcs, folder, tag)
+
+
+def _load_or_compile(funcs, folder, tag):
     names = [n for n, _ in funcs]
     lib = _load(folder, tag)
     if lib is not None:
