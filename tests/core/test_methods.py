@@ -73,7 +73,8 @@ def test_paper_vehicle_same_answer_under_both_methods():
     assert ros["energy_balance_error"] < 1e-6 and idas["energy_balance_error"] < 1e-5
 
 
-@pytest.mark.parametrize("cycle", ["UDDS", "WLTC3a"])
+# (WLTC 3a: IDAS on a second cycle; UDDS in the default run)
+@pytest.mark.parametrize("cycle", ["UDDS", pytest.param("WLTC3a", marks=pytest.mark.slow)])
 def test_paper_vehicle_runs_under_idas(cycle):
     # IDAS started from implicit unknowns more converged than its own (a battery current
     # of 1e-157 A where the rootfinders leave ~1e-12, or re-solved output points handed

@@ -31,8 +31,10 @@ def test_a_closed_stdout_never_loses_a_result(tmp_path):
     assert png.startswith(b"\x89PNG") and png.endswith(b"IEND\xaeB`\x82")
 
 
+# (optimal: the same order through the same writer, 6 s; simulate in the default run)
 @pytest.mark.parametrize("command", [["simulate", "--cycle", "ECE15"],
-                                     ["optimal", "--cycle", "ECE15"]])
+                                     pytest.param(["optimal", "--cycle", "ECE15"],
+                                                  marks=pytest.mark.slow)])
 def test_the_files_are_written_before_the_results_are_printed(command, tmp_path):
     # save first, then print: when the first result line reaches the reader, both files
     # are complete (before, the summary came first and the files after it)

@@ -65,7 +65,12 @@ def _bag1():
                       source=u.source, description="FTP-75 phase 1: UDDS 0-505 s")
 
 
-@pytest.mark.parametrize("controller", ["hcu", "ecms", "ecms_life", "aecms", "pmp",
+# (ecms_life, aecms and pmp are ECMS's variants: the rule-based, the ECMS and the
+# stack-alone controllers in the default run, all six with --slow)
+@pytest.mark.parametrize("controller", ["hcu", "ecms", pytest.param("ecms_life",
+                                                                     marks=pytest.mark.slow),
+                                        pytest.param("aecms", marks=pytest.mark.slow),
+                                        pytest.param("pmp", marks=pytest.mark.slow),
                                         "fc_alone"])
 # (WLTC 3b: the same limits on a second cycle, 30 s of runs; UDDS in the default run)
 @pytest.mark.parametrize("cycle", ["UDDS", pytest.param("WLTC3b", marks=pytest.mark.slow)])
