@@ -119,3 +119,16 @@ def test_unknown_and_derived_parameters_are_one_line_errors(veh, capsys):
     assert main(["sensitivity", "--cycle", "ECE15", "--params", "stack.h_P"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'stack.h_P' is a physical constant" in err[0]
+
+
+def test_the_trajectories_tangents_are_the_metrics(veh):
+    # trajectories=True: d(state)/d(parameter) over time; the hydrogen state's change
+    # over the run is the hydrogen metric's derivative (g = 1e3 kg)
+    s = fd.sensitivity(veh, "ECE15", ["body.mass", "battery.soc0"], trajectories=True)
+    d = s["d_stack.h2_mass"]
+    assert d.dims == ("time", "parameter") and d.sizes["time"] == 196
+    # (rtol: the metrics' central difference on the moved runs rounds to ~1e-9)
+    np.testing.assert_allclose(1e3 * (d.values[-1] - d.values[0]),
+                               s.derivative.sel(metric="h2_consumed_g").values, rtol=1e-7)
+    soc0 = s["d_battery.soc"].sel(parameter="battery.soc0").values
+    assert soc0[0] == pytest.approx(1.0)  # the initial SOC's own tangent at the start
