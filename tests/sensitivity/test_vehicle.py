@@ -130,5 +130,4 @@ def test_the_trajectories_tangents_are_the_metrics(veh):
     # (rtol: the metrics' central difference on the moved runs rounds to ~1e-9)
     np.testing.assert_allclose(1e3 * (d.values[-1] - d.values[0]),
                                s.derivative.sel(metric="h2_consumed_g").values, rtol=1e-7)
-    soc0 = s["d_battery.soc"].sel(parameter="battery.soc0").values
-    assert soc0[0] == pytest.approx(1.0)  # the initial SOC's own tangent at the start
+    assert np.all(d.values[0] == 0.0)  # (the hydrogen starts at zero whatever they are)
