@@ -38,7 +38,7 @@ import numpy as np
 import xarray as xr
 
 from .core import cached_model
-from .core.solver.sensitivity import run_tangents
+from .core.solver.sensitivity import replay, traced_run
 from .errors import ParameterError
 from .metrics import compute_metrics
 
@@ -96,18 +96,10 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
     if const:
         raise ParameterError(f"sensitivities: {const[0]!r} is a physical constant; "
                              "differentiate with respect to a parameter (fchv params)")
+    from .core.solver.sensitivity import check_wrt
+
+    check_wrt(model, names)
     p, pv = check_params(model, params, vehicle)
-    tuned = {}
-    tune = getattr(vehicle, "tune_to_cycle", None)
-    if tune is not None:  # the tuning first (its runs as simulate's), then held
-        from .simulation import simulate
-
-        ds0 = simulate(vehicle, cycle, params=params, output_step=output_step,
-                       options=options, variables=[])
-        import json
-
-        tuned = json.loads(ds0.attrs.get("tuned_parameters", "{}"))
-        p, pv = check_params(model, {**(params or {}), **tuned}, vehicle)
     shown = getattr(vehicle, "presentation", None) or GENERIC
     keep = resolve_variables(model, None, shown, vehicle)
     t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
@@ -115,20 +107,41 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
     if t[-1] < t1:
         t = np.append(t, t1)
     inputs = _cycle_inputs(model, cycle)
-    deriv, flags, d_states = [], [], []
-    stats = {"run_seconds": 0.0, "replay_seconds": 0.0}
-    for c in range(0, len(names), CHUNK):  # (a forward function per CHUNK directions)
-        part = names[c:c + CHUNK]
+    last: dict = {}
+
+    def run(extra: dict):
+        """A traced run with ``extra`` on top of the user's values (simulate's ``run``):
+        the last one is kept, and replayed when it is the one the tuning kept."""
+        q, qv = check_params(model, {**p, **extra}, vehicle) if extra else (p, pv)
         started = _time.perf_counter()
-        ds, tan = run_tangents(model, t, p, inputs, part, margin=margin, variables=keep,
-                               arrange=lambda v: arrange_by_role(v, shown.lead))
-        stats["run_seconds"] += _time.perf_counter() - started - tan.stats["seconds"]
+        ds, traced = traced_run(model, t, q, inputs, variables=keep,
+                                arrange=lambda v: arrange_by_role(v, shown.lead))
+        got = compute_metrics(ds, qv, vehicle)
+        ds.attrs.update(got)
+        last.update(extra=dict(extra), ds=ds, traced=traced, qv=qv, metrics=got,
+                    seconds=last.get("seconds", 0.0) + _time.perf_counter() - started)
+        return ds, qv
+
+    # a controller that needs the whole cycle (PMP's costate) tunes itself on it first,
+    # as in fd.simulate; its tuned values are then held
+    tune = getattr(vehicle, "tune_to_cycle", None)
+    if tune is not None:
+        tuned = tune(run)[2]
+    else:
+        tuned = {}
+        run(tuned)
+    if last["extra"] != tuned:
+        run(tuned)
+    ds, traced, pv, base = last["ds"], last["traced"], last["qv"], last["metrics"]
+    metrics = [k for k, v in base.items() if isinstance(v, float | int)
+               and not isinstance(v, bool) and np.isfinite(v)]
+    deriv, flags, d_states = [], [], []
+    stats = {"run_seconds": last["seconds"], "replay_seconds": 0.0}
+    for c in range(0, len(names), CHUNK):  # (the replay's compiled width at a time)
+        part = names[c:c + CHUNK]
+        tan = replay(model, traced, part, margin)
         stats["replay_seconds"] += tan.stats["seconds"]
         stats["replay_intervals"] = tan.stats["intervals"]
-        if c == 0:
-            base = compute_metrics(ds, pv, vehicle)
-            metrics = [k for k, v in base.items() if isinstance(v, float | int)
-                       and not isinstance(v, bool) and np.isfinite(v)]
         for j, n in enumerate(part):
             eps = METRIC_STEP * max(abs(pv[n]), 1e-12)
             got = [compute_metrics(tan.moved(model, j, sgn * eps),

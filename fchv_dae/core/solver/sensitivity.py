@@ -113,6 +113,12 @@ def run_tangents(model, t, params, inputs, wrt, margin=1e-3, attrs=None, variabl
                  arrange=None):
     """Simulate like :meth:`CompiledModel.simulate` and return ``(ds, tangents)``: the
     run's Dataset and its :class:`Tangents` for the parameters ``wrt`` (full names)."""
+    check_wrt(model, wrt)
+    ds, traced = traced_run(model, t, params, inputs, attrs, variables, arrange)
+    return ds, replay(model, traced, wrt, margin)
+
+
+def check_wrt(model, wrt) -> None:
     names = list(wrt)
     unknown = [n for n in names if n not in model.p_names]
     if unknown:
@@ -120,15 +126,27 @@ def run_tangents(model, t, params, inputs, wrt, margin=1e-3, attrs=None, variabl
                              "parameters are listed by `fchv params`")
     if len(set(names)) != len(names) or not names:
         raise ParameterError("sensitivities: give one or more distinct parameter names")
+
+
+def traced_run(model, t, params, inputs, attrs=None, variables=None, arrange=None):
+    """``(ds, traced)``: a run of :meth:`CompiledModel.simulate` and its trace, which
+    :func:`replay` takes (as many times as wanted: it is only read)."""
     with _trace.tracing() as tr:
         ds = model.simulate(t, params=params, inputs=inputs, attrs=attrs,
                             variables=variables, arrange=arrange)
+    return ds, tr
+
+
+def replay(model, traced, wrt, margin=1e-3) -> Tangents:
+    """The :class:`Tangents` of a traced run for the parameters ``wrt``."""
+    check_wrt(model, wrt)
+    names = list(wrt)
     started = _time.perf_counter()
     index = np.array([model.p_names.index(n) for n in names])
     with interrupts.deferred():
-        tan = _Replay(model, tr.run, tr.rounds, index, margin).tangents(names)
+        tan = _Replay(model, traced.run, traced.rounds, index, margin).tangents(names)
     tan.stats["seconds"] = _time.perf_counter() - started
-    return ds, tan
+    return tan
 
 
 # ------------------------------------------------------------------ the replay
