@@ -478,10 +478,22 @@ def _jacobians(model):
         return [*parts, ca.densify(ca.vec(jt))]
 
     J = SimpleNamespace()
-    J.alg = _Matrices(ca.Function("sens_alg", args, blocks(model.alg_fun(*args))), (4,)) if nz \
-        else None
-    J.guard = (_Matrices(ca.Function("sens_guard", args, blocks(model.guard_fun(*args))), (4,))
-               if model.event_names else None)
+    # the two called at every interval and output time, compiled to C where the model's
+    # integrators are (NEDC's replay of 7 parameters: 1.35 -> 1.16 s)
+    hot = {}
+    if nz:
+        hot["sens_alg"] = ca.Function("sens_alg", args, blocks(model.alg_fun(*args)))
+    if model.event_names:
+        hot["sens_guard"] = ca.Function("sens_guard", args, blocks(model.guard_fun(*args)))
+    if hot and model.options.jit and model._cache_key:
+        from ..cache_folder import cache_dir
+        from .codegen import compiled_library
+
+        built = compiled_library([(n, lambda f=f: f) for n, f in hot.items()], cache_dir(),
+                                 f"{model._cache_key}-sensj")
+        hot = {n: b if b is not None else hot[n] for n, b in zip(hot, built, strict=True)}
+    J.alg = _Matrices(hot["sens_alg"], (4,)) if nz else None
+    J.guard = _Matrices(hot["sens_guard"], (4,)) if model.event_names else None
     J.act, J.sets = [], []
     dsym = {n: k for k, n in enumerate(model.d_names)}
     xsym = {n: k for k, n in enumerate(model.x_names)}
