@@ -17,7 +17,7 @@ choice: 1 % of each range, well above the simulator's noise), start (``{ path = 
 
 Measured (studies/direct_nedc_check.toml: two thresholds on NEDC, 8 iterates, 2
 workers, this 2-core machine, two runs each): exact gradients 10 runs (one per iterate,
-the baseline, the confirmation) to 35.4007 g at (0.2579, 7.420 m/s) in 19.0-19.5 s;
+the baseline, the confirmation) to 35.4007 g at (0.2579, 7.420 m/s) in 19.0-20.3 s;
 finite differences 28 runs to 35.4001 g at (0.2565, 7.390 m/s) in 4.9-5.3 s. The
 same optimum (0.002 %) in 2.8x fewer runs, but 3.8x the wall time: a run with its
 sensitivities costs ~10 runs (the replay, :mod:`fchv_dae.core.solver.sensitivity`,
