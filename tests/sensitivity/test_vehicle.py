@@ -131,3 +131,18 @@ def test_the_trajectories_tangents_are_the_metrics(veh):
     np.testing.assert_allclose(1e3 * (d.values[-1] - d.values[0]),
                                s.derivative.sel(metric="h2_consumed_g").values, rtol=1e-7)
     assert np.all(d.values[0] == 0.0)  # (the hydrogen starts at zero whatever they are)
+
+
+@pytest.mark.slow  # (25 s: the fuel-cell-system vehicle runs under IDAS, uncompiled)
+def test_the_fuel_cell_system_vehicle_under_idas():
+    # the replay's IDAS path (the paper vehicle runs the Rosenbrock method): body mass
+    # against a central difference of 1e-3; tolerance 2e-3, the vehicle's IDAS at
+    # reltol 1e-6 (its hydrogen converged to ~1e-6, the quotient's noise 1e-6 / 1e-3)
+    v = fd.vehicles.get("paper_fchv_bop")
+    s = fd.sensitivity(v, "ECE15", ["body.mass"])
+    m0 = float(s.value.sel(parameter="body.mass"))
+    h = STEP * m0
+    fd_ = (_metrics(v, "ECE15", {"body.mass": m0 + h})["h2_consumed_g"]
+           - _metrics(v, "ECE15", {"body.mass": m0 - h})["h2_consumed_g"]) / (2 * h)
+    exact = float(s.derivative.sel(parameter="body.mass", metric="h2_consumed_g"))
+    assert exact == pytest.approx(fd_, rel=2e-3)

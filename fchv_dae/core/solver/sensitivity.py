@@ -541,7 +541,13 @@ def _forward(model, k):
     if F is None:
         o = dict(model._iopts)
         if model.options.method == "idas":
-            o["calc_ic"] = False  # (the replay hands it consistent unknowns)
+            # IDAS's own consistent start of the sensitivities too: without it the
+            # fuel-cell-system vehicle's ECE15 replay failed at 57.7 s (IDA_ERR_FAIL);
+            # the per-variable tolerances are sized for the states alone, and the
+            # forward derivative's augmented system has (1 + k) times as many
+            # (IDA_ILL_INPUT)
+            o["calc_ic"] = True
+            o.pop("abstolv", None)
         integ = ca.integrator("sens", model.options.method, model._dae, 0.0, 1.0, o)
         fwd = integ.forward(k)
         nx, nz = len(model.x_names), len(model.z_names)
