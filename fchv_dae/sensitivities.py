@@ -84,6 +84,12 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
 
     if isinstance(cycle, str):
         cycle = _cycles.get(cycle)
+    if not (isinstance(margin, int | float) and np.isfinite(margin) and 0 < margin < 1):
+        raise ParameterError(f"margin = {margin!r}: give the relative parameter change the "
+                             "flags ask about, a number between 0 and 1 (default 1e-3)")
+    if not (np.isfinite(output_step) and output_step > 0):
+        raise ParameterError(f"output_step = {output_step} must be a positive number of "
+                             "seconds")
     model = cached_model(vehicle, options or vehicle_options(vehicle))
     names = free_parameters(vehicle) if wrt is None else [
         (getattr(vehicle, "resolve_path", None) or (lambda s: s))(n) for n in wrt]

@@ -72,7 +72,20 @@ def cmd_sensitivity(a):
         check_output_path(a.out, "--out", suffix=".nc")
     if a.plot:
         _check_figure(a.plot, "--plot")
+    if a.top is not None and a.top < 1:
+        raise FchvError(f"--top {a.top}: give the number of rows to print, at least 1")
     veh = _vehicle(a)
+    if a.metric is not None:  # checked before the run (minutes with every parameter)
+        from ..metrics import metric_names
+
+        known = metric_names(veh)
+        if a.metric not in known:
+            import difflib
+
+            close = difflib.get_close_matches(a.metric, known, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise FchvError(f"--metric {a.metric!r} is not a metric of this vehicle's runs; "
+                            f"{hint}fchv simulate prints them")
     cyc = _cycle(a.cycle, a.speed_unit)
     wrt = [p.strip() for p in a.params.split(",") if p.strip()] if a.params else None
     s = sensitivity(veh, cyc, wrt, params=_parse_set(a.set), margin=a.margin)

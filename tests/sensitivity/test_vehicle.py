@@ -146,3 +146,26 @@ def test_the_fuel_cell_system_vehicle_under_idas():
            - _metrics(v, "ECE15", {"body.mass": m0 - h})["h2_consumed_g"]) / (2 * h)
     exact = float(s.derivative.sel(parameter="body.mass", metric="h2_consumed_g"))
     assert exact == pytest.approx(fd_, rel=2e-3)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--margin", "-1"], "margin = -1.0: give the relative parameter change"),
+    (["--margin", "nan"], "margin = nan"),
+    (["--top", "0"], "--top 0: give the number of rows to print, at least 1"),
+    (["--metric", "h2_consumd_g"], "did you mean 'h2_consumed_g'?"),
+    (["--params", "body.mass,body.mass"], "'body.mass' is given twice"),
+    (["--params", ","], "give one or more parameter names"),
+])
+def test_bad_input_is_one_line_before_any_work(args, needle, veh, capsys, monkeypatch):
+    from fchv_dae import sensitivities
+    from fchv_dae.cli import main
+
+    def no_replay(*a, **k):
+        raise AssertionError("the replay ran")
+
+    monkeypatch.setattr(sensitivities, "replay", no_replay)
+    argv = ["sensitivity", "--cycle", "ECE15", *(["--params", "body.mass"]
+                                                 if "--params" not in args else []), *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

@@ -124,8 +124,12 @@ def check_wrt(model, wrt) -> None:
     if unknown:
         raise ParameterError(f"sensitivities: unknown parameter(s) {unknown}; the model's "
                              "parameters are listed by `fchv params`")
-    if len(set(names)) != len(names) or not names:
-        raise ParameterError("sensitivities: give one or more distinct parameter names")
+    if not names:
+        raise ParameterError("sensitivities: give one or more parameter names")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ParameterError(f"sensitivities: {twice[0]!r} is given twice; name each "
+                             "parameter once")
 
 
 def traced_run(model, t, params, inputs, attrs=None, variables=None, arrange=None):
