@@ -47,7 +47,7 @@ from .metrics import compute_metrics
 #: the second-order term is ~1e-14 of a metric and the rounding ~1e-9 of a derivative)
 METRIC_STEP = 1e-7
 #: parameters per replay (the widest of the replay's compiled widths,
-#: :data:`fchv_dae.core.solver.sensitivity.WIDTHS`; every free parameter of the paper
+#: :data:`fchv_dae.core.solver.sensitivity_functions.WIDTHS`; every free parameter of the paper
 #: vehicle, 100, is 13 replays of one run)
 CHUNK = 8
 
@@ -73,14 +73,7 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
     Raises ParameterError for an unknown or a derived parameter.
     """
     from . import cycles as _cycles
-    from .simulation import (
-        _cycle_inputs,
-        arrange_by_role,
-        check_params,
-        resolve_variables,
-        vehicle_options,
-    )
-    from .vehicles.presentation import GENERIC
+    from .simulation import vehicle_options
 
     if isinstance(cycle, str):
         cycle = _cycles.get(cycle)
@@ -91,71 +84,13 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
         raise ParameterError(f"output_step = {output_step} must be a positive number of "
                              "seconds")
     model = cached_model(vehicle, options or vehicle_options(vehicle))
-    names = free_parameters(vehicle) if wrt is None else [
-        (getattr(vehicle, "resolve_path", None) or (lambda s: s))(n) for n in wrt]
-    derived = set(getattr(model, "derived_names", ()))
-    bad = [n for n in names if n in derived]
-    if bad:
-        raise ParameterError(f"sensitivities: {bad[0]!r} is computed from other parameters "
-                             "(derived); differentiate with respect to those instead")
-    const = [n for n in names if n in model.info and model.info[n].constant]
-    if const:
-        raise ParameterError(f"sensitivities: {const[0]!r} is a physical constant; "
-                             "differentiate with respect to a parameter (fchv params)")
-    from .core.solver.sensitivity import check_wrt
-
-    check_wrt(model, names)
-    p, pv = check_params(model, params, vehicle)
-    shown = getattr(vehicle, "presentation", None) or GENERIC
-    keep = resolve_variables(model, None, shown, vehicle)
-    t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
-    t = np.arange(t0, t1 + 1e-9, output_step)
-    if t[-1] < t1:
-        t = np.append(t, t1)
-    inputs = _cycle_inputs(model, cycle)
-    last: dict = {}
-
-    def run(extra: dict):
-        """A traced run with ``extra`` on top of the user's values (simulate's ``run``):
-        the last one is kept, and replayed when it is the one the tuning kept."""
-        q, qv = check_params(model, {**p, **extra}, vehicle) if extra else (p, pv)
-        started = _time.perf_counter()
-        ds, traced = traced_run(model, t, q, inputs, variables=keep,
-                                arrange=lambda v: arrange_by_role(v, shown.lead))
-        got = compute_metrics(ds, qv, vehicle)
-        ds.attrs.update(got)
-        last.update(extra=dict(extra), ds=ds, traced=traced, qv=qv, metrics=got,
-                    seconds=last.get("seconds", 0.0) + _time.perf_counter() - started)
-        return ds, qv
-
-    # a controller that needs the whole cycle (PMP's costate) tunes itself on it first,
-    # as in fd.simulate; its tuned values are then held
-    tune = getattr(vehicle, "tune_to_cycle", None)
-    if tune is not None:
-        tuned = tune(run)[2]
-    else:
-        tuned = {}
-        run(tuned)
-    if last["extra"] != tuned:
-        run(tuned)
-    ds, traced, pv, base = last["ds"], last["traced"], last["qv"], last["metrics"]
+    names = _names(model, vehicle, wrt)
+    ds, traced, pv, base, tuned, run_s = _traced(model, vehicle, cycle, params, output_step)
     metrics = [k for k, v in base.items() if isinstance(v, float | int)
                and not isinstance(v, bool) and np.isfinite(v)]
-    deriv, flags, d_states = [], [], []
-    stats = {"run_seconds": last["seconds"], "replay_seconds": 0.0}
-    for c in range(0, len(names), CHUNK):  # (the replay's compiled width at a time)
-        part = names[c:c + CHUNK]
-        tan = replay(model, traced, part, margin)
-        stats["replay_seconds"] += tan.stats["seconds"]
-        stats["replay_intervals"] = tan.stats["intervals"]
-        for j, n in enumerate(part):
-            eps = METRIC_STEP * max(abs(pv[n]), 1e-12)
-            got = [compute_metrics(tan.moved(model, j, sgn * eps),
-                                   {**pv, n: pv[n] + sgn * eps}, vehicle) for sgn in (1.0, -1.0)]
-            deriv.append([(got[0][m] - got[1][m]) / (2 * eps) for m in metrics])
-        flags.extend(tan.flags)
-        if trajectories:
-            d_states.append(tan.d_rec[:len(model.x_names)])
+    deriv, flags, d_states, stats = _derivatives(model, vehicle, traced, names, pv, metrics,
+                                                 margin, trajectories)
+    stats["run_seconds"] = run_s
     deriv = np.array(deriv)
     value = np.array([pv[n] for n in names], dtype=float)
     mval = np.array([float(base[m]) for m in metrics])
@@ -198,3 +133,90 @@ def sensitivity(vehicle, cycle, wrt=None, params: dict | None = None,
                                              "units": f"{model.info[sname].unit} per "
                                                       "parameter unit"})
     return out
+
+
+def _names(model, vehicle, wrt) -> list[str]:
+    """The parameters asked for (``None``: every free one), each checked: a parameter
+    of the model, not derived, not a constant, named once."""
+    from .core.solver.sensitivity import check_wrt
+
+    names = free_parameters(vehicle) if wrt is None else [
+        (getattr(vehicle, "resolve_path", None) or (lambda s: s))(n) for n in wrt]
+    derived = set(getattr(model, "derived_names", ()))
+    bad = [n for n in names if n in derived]
+    if bad:
+        raise ParameterError(f"sensitivities: {bad[0]!r} is computed from other parameters "
+                             "(derived); differentiate with respect to those instead")
+    const = [n for n in names if n in model.info and model.info[n].constant]
+    if const:
+        raise ParameterError(f"sensitivities: {const[0]!r} is a physical constant; "
+                             "differentiate with respect to a parameter (fchv params)")
+
+    check_wrt(model, names)
+    check_wrt(model, names)
+    return names
+
+
+def _traced(model, vehicle, cycle, params, output_step):
+    """The traced run at ``params`` (a controller tuned to the cycle tunes first, as in
+    fd.simulate, its tuned values then held): ``(ds, traced, parameter values,
+    metrics, tuned values, seconds of runs)``."""
+    from .simulation import _cycle_inputs, arrange_by_role, check_params, resolve_variables
+    from .vehicles.presentation import GENERIC
+
+    p, pv = check_params(model, params, vehicle)
+    shown = getattr(vehicle, "presentation", None) or GENERIC
+    keep = resolve_variables(model, None, shown, vehicle)
+    t0, t1 = float(cycle.time[0]), float(cycle.time[-1])
+    t = np.arange(t0, t1 + 1e-9, output_step)
+    if t[-1] < t1:
+        t = np.append(t, t1)
+    inputs = _cycle_inputs(model, cycle)
+    last: dict = {}
+
+    def run(extra: dict):
+        """A traced run with ``extra`` on top of the user's values (simulate's ``run``):
+        the last one is kept, and replayed when it is the one the tuning kept."""
+        q, qv = check_params(model, {**p, **extra}, vehicle) if extra else (p, pv)
+        started = _time.perf_counter()
+        ds, traced = traced_run(model, t, q, inputs, variables=keep,
+                                arrange=lambda v: arrange_by_role(v, shown.lead))
+        got = compute_metrics(ds, qv, vehicle)
+        ds.attrs.update(got)
+        last.update(extra=dict(extra), ds=ds, traced=traced, qv=qv, metrics=got,
+                    seconds=last.get("seconds", 0.0) + _time.perf_counter() - started)
+        return ds, qv
+
+    # a controller that needs the whole cycle (PMP's costate) tunes itself on it first,
+    # as in fd.simulate; its tuned values are then held
+    tune = getattr(vehicle, "tune_to_cycle", None)
+    if tune is not None:
+        tuned = tune(run)[2]
+    else:
+        tuned = {}
+        run(tuned)
+    if last["extra"] != tuned:
+        run(tuned)
+    return (last["ds"], last["traced"], last["qv"], last["metrics"], tuned,
+            last["seconds"])
+
+
+def _derivatives(model, vehicle, traced, names, pv, metrics, margin, trajectories):
+    """Each parameter's row of metric derivatives, its flags, the states' tangents
+    (``trajectories``) and the replay's statistics."""
+    deriv, flags, d_states = [], [], []
+    stats = {"replay_seconds": 0.0}
+    for c in range(0, len(names), CHUNK):  # (the replay's compiled width at a time)
+        part = names[c:c + CHUNK]
+        tan = replay(model, traced, part, margin)
+        stats["replay_seconds"] += tan.stats["seconds"]
+        stats["replay_intervals"] = tan.stats["intervals"]
+        for j, n in enumerate(part):
+            eps = METRIC_STEP * max(abs(pv[n]), 1e-12)
+            got = [compute_metrics(tan.moved(model, j, sgn * eps),
+                                   {**pv, n: pv[n] + sgn * eps}, vehicle) for sgn in (1.0, -1.0)]
+            deriv.append([(got[0][m] - got[1][m]) / (2 * eps) for m in metrics])
+        flags.extend(tan.flags)
+        if trajectories:
+            d_states.append(tan.d_rec[:len(model.x_names)])
+    return deriv, flags, d_states, stats
