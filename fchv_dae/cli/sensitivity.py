@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FchvError
-from .inputs import _check_figure, _cycle, _parse_set, _vehicle
+from .inputs import _check_outputs, _cycle, _parse_set, _vehicle
 from .output import say
 
 
@@ -59,19 +59,17 @@ def bar_chart(s, metric: str, path: str, top: int = 20) -> None:
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel(f"elasticity of {metric} (relative change per relative change)")
     ax.set_title(f"{s.attrs['vehicle']} on {s.attrs['cycle']}: hatched = flagged")
-    fig.savefig(path)
+    from ..plot import save_figure
+
+    save_figure(fig, path)  # (atomically: an interrupted write leaves no image)
 
 
 def cmd_sensitivity(a):
     from .. import sensitivity
     from ..core import save_netcdf
-    from ..files import check_output_path
     from .run import _no_file_if_stopped
 
-    if a.out:
-        check_output_path(a.out, "--out", suffix=".nc")
-    if a.plot:
-        _check_figure(a.plot, "--plot")
+    _check_outputs(a)  # (before the run, as simulate's)
     if a.top is not None and a.top < 1:
         raise FchvError(f"--top {a.top}: give the number of rows to print, at least 1")
     veh = _vehicle(a)
