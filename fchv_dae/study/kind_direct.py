@@ -72,6 +72,15 @@ def planned(study: Study) -> int:
     return (o.maxiter * per + 1 + int(study.baseline)) * len(study.cycles)
 
 
+def _metrics_of(recs: dict[str, dict]) -> dict[str, dict]:
+    """The metrics of a point's records by cycle; a failed or invalid run ends the study."""
+    bad = [r for r in recs.values() if r["status"] != "ok"]
+    if bad:
+        raise StudyError(f"direct: the run {bad[0]['key']} is {bad[0]['status']} "
+                         f"({bad[0]['message']}); narrow the box or move the start")
+    return {c: r["metrics"] for c, r in recs.items()}
+
+
 def _wanted(study: Study) -> tuple[str, ...]:
     """The metrics the objective and the constraints read."""
     names = set(study.objective.metrics)
@@ -91,7 +100,7 @@ def run(study: Study, ctx: Context) -> None:
     exact = o.gradient == "exact" and ctx.fn is execute.simulate_metrics
     half = (np.asarray(fhi, float) - np.asarray(flo, float)) / 2  # dx/dz
     if exact:
-        plain, wanted = ctx.fn, _wanted(study)
+        wanted = _wanted(study)
         exact_fn = functools.partial(execute.simulate_metrics_and_gradients,
                                      wrt=tuple(study.variable_names), wanted=wanted)
 
@@ -104,11 +113,7 @@ def run(study: Study, ctx: Context) -> None:
         steps = [np.eye(k)[i] * (o.step if z[i] + o.step <= 1 else -o.step) for i in range(k)]
         pts, vals = [z] + [z + s for s in steps], []
         for recs in ctx.evaluate([doe.to_natural(p, flo, fhi) for p in pts], "direct", it[0]):
-            bad = [r for r in recs.values() if r["status"] != "ok"]
-            if bad:
-                raise StudyError(f"direct: the run {bad[0]['key']} is {bad[0]['status']} "
-                                 f"({bad[0]['message']}); narrow the box or move the start")
-            f, g = study.measure({c: r["metrics"] for c, r in recs.items()})
+            f, g = study.measure(_metrics_of(recs))
             vals.append((sign * f, g.ravel()))
         f0, g0 = vals[0]
         df = np.array([(v[0] - f0) / s.sum() for v, s in zip(vals[1:], steps, strict=True)])
@@ -117,16 +122,8 @@ def run(study: Study, ctx: Context) -> None:
         return cache[point_id(z)]
 
     def _exact(z: np.ndarray) -> tuple:
-        ctx.fn = exact_fn
-        try:
-            recs = ctx.evaluate([doe.to_natural(z, flo, fhi)], "direct", it[0])[0]
-        finally:
-            ctx.fn = plain
-        bad = [r for r in recs.values() if r["status"] != "ok"]
-        if bad:
-            raise StudyError(f"direct: the run {bad[0]['key']} is {bad[0]['status']} "
-                             f"({bad[0]['message']}); narrow the box or move the start")
-        by = {c: r["metrics"] for c, r in recs.items()}
+        by = _metrics_of(ctx.evaluate([doe.to_natural(z, flo, fhi)], "direct", it[0],
+                                      fn=exact_fn)[0])
         f0, g0 = study.measure(by)
         df, dg = np.zeros(k), []
         for i in range(k):  # (linear in the metrics: the moved metrics give the slope)

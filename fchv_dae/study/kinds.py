@@ -47,13 +47,14 @@ class Context:
         return (status, msg) if status != "ok" else self.study.judge(metrics)
 
     def evaluate(self, points: list[np.ndarray | None], role: str, rnd: int = 0,
-                 defer: bool = False) -> list[dict[str, dict]] | None:
+                 defer: bool = False, fn=None) -> list[dict[str, dict]] | None:
         """Records ``{cycle: record}`` of each point; runs only what the archive lacks.
 
         ``defer``: submit the points with the next call's instead of waiting for them
         now (returns None); for a run nothing before that call depends on, such as the
         baseline, which then shares the workers with the first design instead of running
-        alone (paper study, two workers: 0.29 s of a 10 s study)."""
+        alone (paper study, two workers: 0.29 s of a 10 s study). ``fn``: the evaluator of these
+        points (default the study's)."""
         s, tasks, keys = self.study, [], []
         queued = {t[0][0] for t in self._deferred}
         for p in points:
@@ -63,7 +64,7 @@ class Context:
                 if key not in self.store.records and key not in queued:
                     queued.add(key)
                     tasks.append(((key, c, x, role, rnd),
-                                  (self.fn, s.params(p), c, s.vehicle, s.controller)))
+                                  (fn or self.fn, s.params(p), c, s.vehicle, s.controller)))
         if defer:
             self._deferred += tasks
             return None
