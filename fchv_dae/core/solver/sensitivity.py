@@ -246,10 +246,13 @@ class _Replay:
         for i, tn in enumerate(stops):
             tn = float(tn)
             if i:  # integrate (tc, tn] in the current mode
-                s = self._segment(s, tc)
-                u, du = self._u(s, tc)
-                z = self._settle(x, z, d, u, du, tc)
-                Z = self._z_tangent(x, z, d, u, du, tc, X, D, T)
+                seg = self._segment(s, tc)
+                u, du = self._u(seg, tc)
+                if seg != s:  # a kink: the unknowns at the new slope (elsewhere they are
+                    # the integrator's, the run's or the events' own, at this slope)
+                    z = self._settle(x, z, d, u, du, tc)
+                    Z = self._z_tangent(x, z, d, u, du, tc, X, D, T)
+                s = seg
                 x, z, X, Z = self._interval(x, z, d, u, du, tc, tn - tc, X, Z, D, T)
                 T = np.zeros(k)
             tc = tn
